@@ -15,7 +15,7 @@ import torch
 
 Array = Any  # np.ndarray | torch.Tensor
 
-_EPS = 1e-9
+_EPS = 1e-12
 
 
 def _is_torch(x: Array) -> bool:

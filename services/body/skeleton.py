@@ -157,3 +157,30 @@ def local_from_global(global_quat):
 def children(j: int) -> list[int]:
     """Direct children of joint j."""
     return [c for c in range(NUM_JOINTS) if PARENTS[c] == j]
+
+
+# Foot sole geometry (fractions of the 1.70 m template, scaled with the subject). The sole is a
+# flat plane at z = 0 in the rest pose. Heel and ball points are in the ankle body's frame;
+# the toe tip is in the toe (left_foot / right_foot) body's frame.
+HEEL_BACK = 0.055  # heel behind the ankle joint, m at template scale
+TOE_AHEAD = 0.055  # toe tip ahead of the SMPL foot (toe-base) joint
+FOOT_HALF_WIDTH = 0.045
+
+
+def sole_points(skel: Skeleton, side: int) -> dict[str, np.ndarray]:
+    """Contact points of one foot (side 0 left, 1 right) in their bodies' rest frames.
+
+    'heel' (ankle body): the back of the heel; 'ball' (ankle body): under the toe-base joint;
+    'toe' (toe body): the toe tip. All lie on the sole plane (z = 0 in the rest pose).
+    The insole frame has its origin under the ankle joint on the sole, x toward the toes,
+    y toward the foot's lateral side (world +y for the left foot, −y for the right).
+    """
+    s = skel.scale
+    ankle, toe = FOOT_JOINTS[side], TOE_JOINTS[side]
+    rest = skel.rest_positions
+    toe_rel = skel.offsets[toe]  # toe-base joint relative to the ankle
+    return {
+        "heel": np.array([-HEEL_BACK * s, 0.0, -rest[ankle, 2]]),
+        "ball": np.array([toe_rel[0], toe_rel[1], -rest[ankle, 2]]),
+        "toe": np.array([TOE_AHEAD * s, 0.0, -rest[toe, 2]]),
+    }
