@@ -9,6 +9,18 @@ import typer
 
 app = typer.Typer(help="GRIP: physics-based motion capture from four wearables.",
                   no_args_is_help=True, add_completion=False)
+train_app = typer.Typer(help="Train the networks.", no_args_is_help=True)
+eval_app = typer.Typer(help="Score the networks on held-out data.", no_args_is_help=True)
+bench_app = typer.Typer(help="Benchmarks (they measure and print).", no_args_is_help=True)
+app.add_typer(train_app, name="train")
+app.add_typer(eval_app, name="eval")
+app.add_typer(bench_app, name="bench")
+
+
+def _weights(name: str) -> Path:
+    from services.settings import get_settings
+
+    return get_settings().weights_dir / name
 
 
 @app.command()
@@ -61,6 +73,65 @@ def validate(
     else:
         typer.echo(f"{file}: valid")
     raise typer.Exit(2 if problems else 0)
+
+
+@train_app.command("kinematics")
+def train_kinematics(
+    data: Path = typer.Option(..., help="directory of synthetic sessions with truth"),
+    out: Path = typer.Option(Path("services/weights/kinematics.pt"), help="weights to write"),
+    minutes: float = typer.Option(85.0, help="wall-clock training budget"),
+    mask_insoles: bool = typer.Option(False, help="ablation: train without insole inputs"),
+    threads: int = typer.Option(2, help="torch threads"),
+    seed: int = typer.Option(0),
+    manifest_name: str = typer.Option("", help="manifest entry (default: from the file name)"),
+) -> None:
+    """Pre-train each KinematicsNet stage, then fine-tune jointly; resumable."""
+    from services.kinematics.train import TrainConfig, train
+
+    cfg = TrainConfig(minutes=minutes, mask_insoles=mask_insoles, threads=threads, seed=seed)
+    summary = train(data, out, cfg, manifest_name=manifest_name or out.stem)
+    typer.echo(json.dumps({"out": str(out), "epochs": summary["epochs"],
+                           "wall_time_min": summary["wall_time_min"],
+                           "validation": summary["validation"]}, indent=2))
+
+
+@eval_app.command("kinematics")
+def eval_kinematics(
+    data: Path = typer.Option(..., help="directory of held-out sessions with truth"),
+    as_json: bool = typer.Option(False, "--json"),
+    weights: Path = typer.Option(None, help="checkpoint (default: the shipped one)"),
+    ablation: Path = typer.Option(None, help="insole-masked checkpoint (default: shipped)"),
+) -> None:
+    """KinematicsNet accuracy, with the pressure ablation side by side."""
+    from services.kinematics.evaluate import evaluate
+    from services.kinematics.infer import load_model
+
+    files = sorted(data.glob("*.npz"))
+    rows = {"with_insoles": evaluate(files, load_model(weights or _weights("kinematics.pt")))}
+    abl = ablation or _weights("kinematics_nopressure.pt")
+    if abl.exists():
+        rows["insoles_masked"] = evaluate(files, load_model(abl))
+    if as_json:
+        typer.echo(json.dumps(rows["with_insoles"] | {"ablation": rows.get("insoles_masked")},
+                              indent=2))
+        return
+    keys = ["lp_mpjpe_mm", "fp_mpjpe_mm", "mpjre_deg", "kv_err_mps", "drift_10s_m"]
+    typer.echo(f"{'model':<16}" + "".join(f"{k:>14}" for k in keys))
+    for name, r in rows.items():
+        typer.echo(f"{name:<16}" + "".join(f"{r[k]:>14.3f}" for k in keys))
+    typer.echo(f"({rows['with_insoles']['sequences']} sequences, "
+               f"{rows['with_insoles']['frames']} frames)")
+
+
+@bench_app.command("kinematics")
+def bench_kinematics(weights: Path = typer.Option(None)) -> None:
+    """KinematicsNet frames/s on one core, whole-sequence and frame-by-frame."""
+    from services.kinematics.bench import bench
+    from services.kinematics.infer import load_model
+
+    r = bench(load_model(weights or _weights("kinematics.pt")))
+    typer.echo(f"whole-sequence: {r['whole_sequence_fps']:.0f} frames/s; "
+               f"frame-by-frame: {r['frame_by_frame_fps']:.0f} frames/s (one core)")
 
 
 if __name__ == "__main__":

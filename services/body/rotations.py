@@ -173,7 +173,8 @@ def sixd_to_matrix(d6: Array) -> Array:
     """6D → rotation matrices by Gram-Schmidt (any 6-vector maps to a valid rotation)."""
     a1, a2 = d6[..., 0:3], d6[..., 3:6]
     b1 = a1 / (_norm(a1, keepdims=True) + _EPS)
-    a2p = a2 - (b1 * a2).sum(-1, **({"keepdim": True} if _is_torch(d6) else {"keepdims": True})) * b1
+    dot = (b1 * a2).sum(-1)[..., None]
+    a2p = a2 - dot * b1
     b2 = a2p / (_norm(a2p, keepdims=True) + _EPS)
     b3 = _cross(b1, b2)
     return _stack(d6, [b1, b2, b3], axis=-1)

@@ -1,0 +1,50 @@
+"""Load shipped KinematicsNet weights and run them on a session."""
+
+from __future__ import annotations
+
+from functools import lru_cache
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from services.kinematics.features import KinematicEstimate, decode, session_features
+from services.kinematics.model import KinematicsNet, stack_outputs
+
+DEFAULT_FILE = "kinematics.pt"
+
+
+def load_model(path: Path) -> KinematicsNet:
+    """A KinematicsNet in eval mode from a checkpoint written by `grip train kinematics`."""
+    if not path.exists():
+        raise FileNotFoundError(f"KinematicsNet weights not found at {path}; "
+                                "run `grip train kinematics` or check GRIP_WEIGHTS_DIR")
+    ck = torch.load(path, map_location="cpu", weights_only=False)
+    if ck.get("kind") != "kinematics":
+        raise ValueError(f"{path} is not a KinematicsNet checkpoint")
+    model = KinematicsNet(**ck["config"])
+    model.load_state_dict(ck["state_dict"])
+    model.mask_insoles = bool(ck.get("mask_insoles", False))
+    return model.eval()
+
+
+@lru_cache(maxsize=4)
+def shipped_model(name: str = DEFAULT_FILE) -> KinematicsNet:
+    """The checkpoint shipped in the weights directory (loaded once per process)."""
+    from services.settings import get_settings
+
+    return load_model(get_settings().weights_dir / name)
+
+
+@torch.no_grad()
+def run_outputs(model: KinematicsNet, x: np.ndarray) -> np.ndarray:
+    """Whole-sequence inference: features (T, F) → stacked outputs (T, D)."""
+    return stack_outputs(model(torch.from_numpy(x)[None]))[0].numpy()
+
+
+def estimate(session, model: KinematicsNet | None = None) -> KinematicEstimate:
+    """KinematicsNet's world-frame estimate for a session (already at 60 Hz)."""
+    model = model or shipped_model()
+    x = session_features(session, mask_insoles=getattr(model, "mask_insoles", False))
+    out = run_outputs(model, x)
+    return decode(out, session.imu_ori, session.meta.subject.height_m, session.fps)

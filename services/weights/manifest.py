@@ -1,0 +1,48 @@
+"""The weights manifest: how each shipped checkpoint was made and what it scored."""
+
+from __future__ import annotations
+
+import json
+import os
+import tempfile
+from datetime import UTC, datetime
+from pathlib import Path
+from typing import Any
+
+MANIFEST_NAME = "manifest.json"
+
+
+def manifest_path(weights_dir: Path) -> Path:
+    return weights_dir / MANIFEST_NAME
+
+
+def read_manifest(weights_dir: Path) -> dict[str, Any]:
+    """The manifest as a dict ({"models": {}} when there is none yet)."""
+    p = manifest_path(weights_dir)
+    if not p.exists():
+        return {"models": {}}
+    return json.loads(p.read_text())
+
+
+def update_entry(weights_dir: Path, name: str, entry: dict[str, Any]) -> dict[str, Any]:
+    """Merge `entry` into the model `name` and write the manifest atomically."""
+    data = read_manifest(weights_dir)
+    current = data.setdefault("models", {}).get(name, {})
+    current.update(entry)
+    current["updated"] = datetime.now(UTC).isoformat(timespec="seconds")
+    data["models"][name] = current
+    weights_dir.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=weights_dir, suffix=".json.tmp")
+    with os.fdopen(fd, "w") as f:
+        json.dump(data, f, indent=2, sort_keys=True)
+        f.write("\n")
+    os.replace(tmp, manifest_path(weights_dir))
+    return current
+
+
+def model_version(weights_dir: Path) -> str:
+    """A version string naming the shipped checkpoints, e.g. 'kinematics@3a9f…+dynamics@…'."""
+    models = read_manifest(weights_dir).get("models", {})
+    parts = [f"{n}@{m.get('sha256', 'none')[:10]}" for n, m in sorted(models.items())
+             if not n.endswith("_ablation")]
+    return "+".join(parts) or "untrained"
