@@ -32,8 +32,13 @@ def humanoid(
     """Write the subject-scaled MuJoCo humanoid (MJCF)."""
     from services.body.humanoid import build_mjcf
 
+    try:
+        xml = build_mjcf(height, mass)
+    except ValueError as e:
+        typer.echo(f"error: {e}", err=True)
+        raise typer.Exit(2) from e
     out.parent.mkdir(parents=True, exist_ok=True)
-    out.write_text(build_mjcf(height, mass))
+    out.write_text(xml)
     typer.echo(f"wrote {out}")
 
 

@@ -29,6 +29,7 @@ import math
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass
 from functools import cached_property
+from typing import Any
 
 import mujoco
 import numpy as np
@@ -38,14 +39,12 @@ from services.body import rotations as rot
 from services.body.skeleton import (
     FOOT_HALF_WIDTH,
     FOOT_JOINTS,
-    HEEL_BACK,
     JOINT_NAMES,
     NUM_JOINTS,
-    PARENTS,
-    TOE_AHEAD,
     TOE_JOINTS,
     Skeleton,
     children,
+    sole_points,
 )
 
 REFERENCE_MASS_KG = 70.0
@@ -238,7 +237,11 @@ class HumanoidSpec:
             ("mass_kg", self.mass_kg, 10.0, 300.0, "kg"),
             ("timestep", self.timestep, 1e-4, 0.02, "s"),
         ):
-            if not isinstance(value, int | float) or not math.isfinite(value):
+            try:
+                finite = math.isfinite(float(value))
+            except (TypeError, ValueError):
+                finite = False
+            if not finite:
                 raise ValueError(f"{name} must be a finite number, got {value!r}")
             if not lo <= value <= hi:
                 raise ValueError(f"{name} must be within [{lo}, {hi}] {unit}, got {value}")
@@ -280,7 +283,8 @@ class HumanoidSpec:
     def mjcf(self) -> str:
         """The MJCF XML document."""
         skel = self.skeleton
-        root = ET.Element("mujoco", model=f"grip_humanoid_{self.height_m:.3f}m_{self.mass_kg:.1f}kg")
+        model_name = f"grip_humanoid_{self.height_m:.3f}m_{self.mass_kg:.1f}kg"
+        root = ET.Element("mujoco", model=model_name)
         ET.SubElement(root, "compiler", angle="radian", inertiafromgeom="false",
                       autolimits="true")
         ET.SubElement(root, "option", timestep=_fmt(self.timestep), gravity="0 0 -9.81",
@@ -360,37 +364,37 @@ class HumanoidSpec:
                           fromto=_fmt(0.0, 0.0, 0.0, *end), **contact)
 
     def _rearfoot(self, body: ET.Element, j: int, skel: Skeleton) -> None:
-        """Heel-to-ball box on the ankle body, its bottom on the floor in the rest pose."""
+        """Heel-to-ball box on the ankle body (`skeleton.sole_points`), bottom on the floor."""
         s = skel.scale
-        side = "left" if j == FOOT_JOINTS[0] else "right"
-        toe = TOE_JOINTS[FOOT_JOINTS.index(j)]
-        sole_z = -float(skel.rest_positions[j, 2])  # floor level in this body's rest frame
-        heel = np.array([-HEEL_BACK * s, 0.0])
-        ball = skel.offsets[toe][:2]
+        side = FOOT_JOINTS.index(j)
+        tag = ("left", "right")[side]
+        pts = sole_points(skel, side)
+        sole_z = float(pts["heel"][2])  # the floor in this body's rest frame
+        heel, ball = pts["heel"][:2], pts["ball"][:2]
         d = ball - heel
         half = np.array([0.5 * np.linalg.norm(d), FOOT_HALF_WIDTH * s, 0.5 * REARFOOT_HEIGHT * s])
         mid = 0.5 * (heel + ball)
         yaw = math.atan2(d[1], d[0])
-        ET.SubElement(body, "geom", name=f"{side}_rearfoot", type="box", size=_fmt(*half),
+        ET.SubElement(body, "geom", name=f"{tag}_rearfoot", type="box", size=_fmt(*half),
                       pos=_fmt(mid[0], mid[1], sole_z + half[2]),
                       quat=_fmt(*rot.quat_about_z(np.float64(yaw))), contype="0",
                       conaffinity="1", condim="3", friction=_fmt(*FLOOR_FRICTION))
-        ET.SubElement(body, "site", name=f"{side}_sole", pos=_fmt(0.0, 0.0, sole_z),
+        ET.SubElement(body, "site", name=f"{tag}_sole", pos=_fmt(0.0, 0.0, sole_z),
                       size=_fmt(0.01 * s))
-        ET.SubElement(body, "site", name=f"{side}_heel", pos=_fmt(heel[0], heel[1], sole_z),
+        ET.SubElement(body, "site", name=f"{tag}_heel", pos=_fmt(*pts["heel"]),
                       size=_fmt(0.01 * s))
 
     def _forefoot(self, body: ET.Element, j: int, skel: Skeleton) -> None:
         """Toe box on the toe body, from the toe joint to the toe tip, bottom on the floor."""
         s = skel.scale
-        side = "left" if j == TOE_JOINTS[0] else "right"
-        sole_z = -float(skel.rest_positions[j, 2])
-        half = np.array([0.5 * TOE_AHEAD * s, FOOT_HALF_WIDTH * s, 0.5 * FOREFOOT_HEIGHT * s])
-        ET.SubElement(body, "geom", name=f"{side}_forefoot", type="box", size=_fmt(*half),
-                      pos=_fmt(half[0], 0.0, sole_z + half[2]), contype="0", conaffinity="1",
-                      condim="3", friction=_fmt(*FLOOR_FRICTION))
-        ET.SubElement(body, "site", name=f"{side}_toe", pos=_fmt(TOE_AHEAD * s, 0.0, sole_z),
-                      size=_fmt(0.01 * s))
+        side = TOE_JOINTS.index(j)
+        tag = ("left", "right")[side]
+        tip = sole_points(skel, side)["toe"]
+        half = np.array([0.5 * tip[0], FOOT_HALF_WIDTH * s, 0.5 * FOREFOOT_HEIGHT * s])
+        ET.SubElement(body, "geom", name=f"{tag}_forefoot", type="box", size=_fmt(*half),
+                      pos=_fmt(half[0], tip[1], tip[2] + half[2]), contype="0",
+                      conaffinity="1", condim="3", friction=_fmt(*FLOOR_FRICTION))
+        ET.SubElement(body, "site", name=f"{tag}_toe", pos=_fmt(*tip), size=_fmt(0.01 * s))
 
 
 def build_mjcf(height_m: float, mass_kg: float, *, timestep: float = 1.0 / 480.0,
@@ -400,9 +404,9 @@ def build_mjcf(height_m: float, mass_kg: float, *, timestep: float = 1.0 / 480.0
                         hand_contacts=hand_contacts).mjcf()
 
 
-def load_model(height_m: float, mass_kg: float, **kw: object) -> mujoco.MjModel:
+def load_model(height_m: float, mass_kg: float, **kw: Any) -> mujoco.MjModel:
     """The compiled MuJoCo model (keywords as `build_mjcf`)."""
-    return mujoco.MjModel.from_xml_string(build_mjcf(height_m, mass_kg, **kw))  # type: ignore[arg-type]
+    return mujoco.MjModel.from_xml_string(build_mjcf(height_m, mass_kg, **kw))
 
 
 # ---------------------------------------------------------------------------------------------
