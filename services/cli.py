@@ -80,6 +80,26 @@ def validate(
     raise typer.Exit(2 if problems else 0)
 
 
+@app.command()
+def process(
+    session: Path = typer.Argument(..., help="session file (.npz or .csv)"),
+    out: Path = typer.Option(..., help="RESULT.npz to write"),
+) -> None:
+    """Run the whole estimation on a session and write RESULT.npz."""
+    from services.pipeline import process as run_pipeline
+    from services.sensors.format import SessionInvalid
+
+    try:
+        result = run_pipeline(session, on_progress=lambda st, p: typer.echo(f"{p:4.0%} {st}"))
+    except SessionInvalid as e:
+        typer.echo(f"{session}: {len(e.problems)} problem(s)", err=True)
+        for p in e.problems:
+            typer.echo(f"  {p.field}: {p.problem}", err=True)
+        raise typer.Exit(2) from e
+    result.save(out)
+    typer.echo(f"wrote {out} ({result.arrays['root_pos'].shape[0]} frames)")
+
+
 @train_app.command("kinematics")
 def train_kinematics(
     data: Path = typer.Option(..., help="directory of synthetic sessions with truth"),

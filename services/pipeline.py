@@ -1,0 +1,122 @@
+"""Process one session end to end, in-process, stage by stage.
+
+The CLI (`grip process`) and the Celery worker both call `process`. Each stage is a function of
+the `Context` built so far; `STAGES` lists them in order. A new stage is a module in services/
+and one entry here.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from services.body.skeleton import Skeleton
+
+Progress = Callable[[str, float], None]
+
+
+class PipelineCancelled(RuntimeError):  # noqa: N818 (the name is the contract)
+    """The run was cancelled between stages."""
+
+
+@dataclass
+class Context:
+    """What the stages have produced so far."""
+
+    session_path: Path
+    session: Any = None
+    kinematics: Any = None
+    arrays: dict[str, np.ndarray] = field(default_factory=dict)
+    metrics: dict[str, Any] = field(default_factory=dict)
+
+
+@dataclass
+class PipelineResult:
+    """Per-frame arrays (the RESULT.npz contents), metrics, stage timings, model version."""
+
+    arrays: dict[str, np.ndarray]
+    metrics: dict[str, Any]
+    timings: dict[str, float]
+    model_version: str
+
+    def save(self, path: Path) -> Path:
+        """Write the arrays as RESULT.npz (atomically)."""
+        path.parent.mkdir(parents=True, exist_ok=True)
+        tmp = path.with_name(path.name + ".tmp.npz")
+        np.savez_compressed(tmp, **self.arrays)
+        tmp.replace(path)
+        return path
+
+
+def _validate(ctx: Context) -> None:
+    from services.sensors.format import load_session
+
+    ctx.session = load_session(ctx.session_path)
+    s = ctx.session
+    ctx.metrics["session"] = {"frames": s.num_frames, "fps": s.fps,
+                              "duration_s": round(s.duration, 3)}
+
+
+def _kinematics(ctx: Context) -> None:
+    from services.kinematics.infer import estimate
+
+    s = ctx.session
+    est = estimate(s)
+    ctx.kinematics = est
+    skel = Skeleton(s.meta.subject.height_m)
+    # Without physics the global trajectory is the integrated root velocity (the kinematic
+    # baseline); the dynamics stage replaces root_pos, joint_pos and adds torques and GRF.
+    start = np.array([0.0, 0.0, -est.joint_rel[0, :, 2].min() + skel.ankle_height])
+    root = est.integrated_root(start)
+    joint_pos, _ = skel.fk(est.local_quat, root)
+    ctx.arrays.update({
+        "fps": np.array(s.fps),
+        "root_pos": root.astype(np.float32),
+        "joint_quat": est.local_quat.astype(np.float32),
+        "joint_pos": joint_pos.astype(np.float32),
+        "contact": s.insole_contact.astype(np.float32),
+        "source": np.zeros(s.num_frames, np.float32),
+    })
+
+
+STAGES: list[tuple[str, Callable[[Context], None]]] = [
+    ("validate", _validate),
+    ("kinematics", _kinematics),
+]
+
+
+def stage_names() -> list[str]:
+    return [name for name, _ in STAGES]
+
+
+def process(session_path: Path, on_progress: Progress | None = None,
+            cancelled: Callable[[], bool] | None = None) -> PipelineResult:
+    """Run every stage on a session file; reports (stage, progress 0–1) as it goes.
+
+    Raises services.sensors.format.SessionInvalid for bad input and PipelineCancelled when
+    `cancelled()` turns true between stages.
+    """
+    from services.settings import get_settings
+    from services.weights.manifest import model_version
+
+    ctx = Context(session_path=Path(session_path))
+    timings: dict[str, float] = {}
+    n = len(STAGES)
+    for i, (name, fn) in enumerate(STAGES):
+        if cancelled is not None and cancelled():
+            raise PipelineCancelled(f"cancelled before stage {name}")
+        if on_progress:
+            on_progress(name, i / n)
+        t = time.perf_counter()
+        fn(ctx)
+        timings[name] = round(time.perf_counter() - t, 4)
+    if on_progress:
+        on_progress("done", 1.0)
+    ctx.metrics["timings_s"] = timings
+    return PipelineResult(arrays=ctx.arrays, metrics=ctx.metrics, timings=timings,
+                          model_version=model_version(get_settings().weights_dir))
