@@ -10,6 +10,7 @@ from pathlib import Path
 from typing import Any
 
 MANIFEST_NAME = "manifest.json"
+PIPELINE_MODELS = ("kinematics", "dynamics")  # the checkpoints a processing run uses
 
 
 def manifest_path(weights_dir: Path) -> Path:
@@ -43,6 +44,6 @@ def update_entry(weights_dir: Path, name: str, entry: dict[str, Any]) -> dict[st
 def model_version(weights_dir: Path) -> str:
     """A version string naming the shipped checkpoints, e.g. 'kinematics@3a9f…+dynamics@…'."""
     models = read_manifest(weights_dir).get("models", {})
-    parts = [f"{n}@{m.get('sha256', 'none')[:10]}" for n, m in sorted(models.items())
-             if not n.endswith("_ablation")]
+    parts = [f"{n}@{models[n].get('sha256', 'none')[:10]}" for n in PIPELINE_MODELS
+             if n in models]
     return "+".join(parts) or "untrained"
