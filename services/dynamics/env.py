@@ -12,13 +12,14 @@ estimate of frame t against the current simulated state, frame t − 1) and its 
 estimate's hinge angles of frame t plus its residual. This is causal: frame t needs only the
 sensors up to t.
 
-Observation (`OBS_LAYOUT`, `OBS_DIM` = 1129), float32:
+Observation (`OBS_LAYOUT`, `OBS_DIM` = 1198), float32:
   sensors     57  raw sensor features of frame t (kinematics.features.sensor_features)
   diff       222  D_t, state_difference.DIFF_LAYOUT
   self       225  SELF_LAYOUT: root height above the terrain (1), root rotation in the heading
                   frame as 6D (6), root linear and angular velocity in the heading frame (3 + 3),
                   hinge angles (69), hinge velocities × 0.1 (69), the 24 joint positions relative
                   to the root in the heading frame (72), foot contact flags left, right (2)
+  target_diff 69  the estimate's hinge targets of frame t minus the simulated hinge angles
   height_map 625  terrain.height_map around the root in its heading frame (zeros when flat)
 
 `TrackingEnv` is the training episode on top (reference-state init, PHC imitation reward and
@@ -66,16 +67,18 @@ SELF_LAYOUT: tuple[tuple[str, int], ...] = (
     ("hinge_pos", hum.NUM_HINGES), ("hinge_vel", hum.NUM_HINGES),
     ("body_pos", NUM_JOINTS * 3), ("foot_contact", 2),
 )
+# "target_diff": the estimate's hinge targets (the base of the residual action) minus the
+# simulated hinge angles.
 OBS_LAYOUT: tuple[tuple[str, int], ...] = (
     ("sensors", NUM_INPUTS), ("diff", DIFF_DIM), ("self", sum(n for _, n in SELF_LAYOUT)),
-    ("height_map", MAP_DIM),
+    ("target_diff", hum.NUM_HINGES), ("height_map", MAP_DIM),
 )
 
 
 SELF_SLICES = layout_slices(SELF_LAYOUT)
 SELF_DIM = sum(n for _, n in SELF_LAYOUT)  # 225
 OBS_SLICES = layout_slices(OBS_LAYOUT)
-OBS_DIM = sum(n for _, n in OBS_LAYOUT)  # 1129
+OBS_DIM = sum(n for _, n in OBS_LAYOUT)  # 1198
 
 # PHC imitation reward (DESIGN §6): weight and sharpness per error term, power penalty weight.
 IMITATION_WEIGHTS = {"pos": (0.5, 100.0), "rot": (0.3, 10.0), "vel": (0.1, 0.1),
@@ -320,6 +323,7 @@ class HumanoidEnv:
         out[s["sensors"]] = ref.sensors[t]
         state_difference(sim, ref.est_frame(t), out[s["diff"]])
         self_state(sim, out[s["self"]])
+        out[s["target_diff"]] = ref.targets[t] - sim.hinge_pos
         if self.terrain.is_flat:
             out[s["height_map"]] = 0.0
         else:

@@ -477,7 +477,7 @@ def test_sim_state_velocities_and_contact_forces(standing: Reference) -> None:
 
 
 def test_observation_layout(env, standing: Reference) -> None:
-    assert denv.OBS_DIM == 57 + 222 + 225 + 625 == 1129
+    assert denv.OBS_DIM == 57 + 222 + 225 + 69 + 625 == 1198
     assert sum(n for _, n in denv.OBS_LAYOUT) == denv.OBS_DIM
     env.reset(standing, 10)
     obs = env.observation(standing, 11)
@@ -486,6 +486,8 @@ def test_observation_layout(env, standing: Reference) -> None:
     np.testing.assert_array_equal(obs[s["sensors"]], standing.sensors[11])
     sim = env.sim_state()
     np.testing.assert_allclose(obs[s["diff"]], state_difference(sim, standing.est_frame(11)),
+                               atol=1e-6)
+    np.testing.assert_allclose(obs[s["target_diff"]], standing.targets[11] - sim.hinge_pos,
                                atol=1e-6)
     own = obs[s["self"]]
     ss = denv.SELF_SLICES
