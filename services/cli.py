@@ -120,6 +120,32 @@ def train_kinematics(
                            "validation": summary["validation"]}, indent=2))
 
 
+@train_app.command("dynamics")
+def train_dynamics(
+    data: Path = typer.Option(..., help="directory of synthetic sessions with truth"),
+    out: Path = typer.Option(Path("services/weights/dynamics.pt"), help="weights to write"),
+    minutes: float = typer.Option(120.0, help="wall-clock budget of this run"),
+    sequences: int = typer.Option(64, help="training sessions used"),
+    envs: int = typer.Option(32, help="parallel environments"),
+    workers: int = typer.Option(2, help="environment processes"),
+    horizon: int = typer.Option(32, help="PPO rollout length"),
+    max_iterations: int = typer.Option(0, help="stop after this many PPO iterations (0: none)"),
+    kinematics: Path = typer.Option(None, help="frozen KinematicsNet (default: shipped)"),
+    seed: int = typer.Option(0),
+) -> None:
+    """Train DynamicsNet with PPO + AMP on vectorised MuJoCo environments; resumable."""
+    from services.dynamics.train import DynamicsTrainConfig, train
+
+    cfg = DynamicsTrainConfig(sequences=sequences, envs=envs, workers=workers, horizon=horizon,
+                              minutes=minutes, max_iterations=max_iterations, seed=seed)
+    summary = train(data, out, cfg, kinematics or _weights("kinematics.pt"),
+                    manifest_name=None if out.parent.resolve() != _weights("").resolve()
+                    else out.stem)
+    typer.echo(json.dumps({"out": str(out), "iterations": summary["iterations"],
+                           "samples": summary["samples"], "last": summary["last_log"]},
+                          indent=2))
+
+
 @eval_app.command("kinematics")
 def eval_kinematics(
     data: Path = typer.Option(..., help="directory of held-out sessions with truth"),

@@ -1,0 +1,268 @@
+"""Training of DynamicsNet: PPO + AMP over vectorised MuJoCo environments on the CPU.
+
+The policy tracks the *frozen shipped KinematicsNet* run on noisy synthetic sensors; its
+imitation reward compares the simulation with the truth, so it learns to correct estimation
+errors. Reward = task_weight · (imitation − power penalty) + amp_weight · AMP reward.
+Resumable: everything is checkpointed to `<out>.ckpt` every few minutes; a CSV log with
+samples/s, returns, episode length and discriminator accuracy goes to `<out>.log.csv`.
+"""
+
+from __future__ import annotations
+
+import csv
+import functools
+import hashlib
+import platform
+import time
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+from tqdm import tqdm
+
+from services.dynamics.amp import FRAME_DIM, WINDOW, Discriminator
+from services.dynamics.env import TrackingConfig, amp_features, make_tracking_env
+from services.dynamics.policy import ActorCritic
+from services.dynamics.ppo import PPOConfig, Rollout, update
+from services.dynamics.reference import Reference
+
+
+@dataclass
+class DynamicsTrainConfig:
+    """Hyper-parameters; defaults are the shipped policy's."""
+
+    sequences: int = 64
+    envs: int = 32
+    workers: int = 2
+    horizon: int = 32
+    minutes: float = 120.0
+    seed: int = 0
+    hidden: tuple[int, ...] = (512, 256)
+    lr: float = 1e-4
+    max_residual: float = 0.5
+    init_log_std: float = -1.6
+    task_weight: float = 0.5
+    amp_weight: float = 0.5
+    disc_lr: float = 1e-4
+    disc_batch: int = 512
+    disc_updates: int = 2
+    episode_frames: int = 300
+    angle_noise: float = 0.02
+    vel_noise: float = 0.05
+    checkpoint_minutes: float = 3.0
+    max_iterations: int = 0  # 0: until the time budget is spent
+
+
+def build_references(data: Path, limit: int, kinematics_weights: Path) -> list[Reference]:
+    """References (estimate + truth) for the first `limit` sessions of a synthetic set."""
+    from services.kinematics.infer import estimate, load_model
+    from services.sensors.format import read_session
+
+    model = load_model(kinematics_weights)
+    files = sorted(data.glob("*.npz"))[:limit]
+    if not files:
+        raise FileNotFoundError(f"no .npz session files in {data}")
+    refs = []
+    for f in files:
+        s = read_session(f)
+        refs.append(Reference.from_estimate(estimate(s, model), s, with_truth=True,
+                                            mask_insoles=model.mask_insoles, name=f.name))
+    return refs
+
+
+class RealMotion:
+    """Windows of reference (truth) motion: the discriminator's positive samples."""
+
+    def __init__(self, refs: list[Reference], rng: np.random.Generator) -> None:
+        self.frames = [r.amp_frames() for r in refs]
+        self.rng = rng
+        lens = np.array([max(f.shape[0] - WINDOW + 1, 0) for f in self.frames], float)
+        self.p = lens / lens.sum()
+
+    def sample(self, n: int) -> np.ndarray:
+        refs = self.rng.choice(len(self.frames), size=n, p=self.p)
+        out = []
+        for i in refs:
+            f = self.frames[i]
+            a = int(self.rng.integers(0, f.shape[0] - WINDOW + 1))
+            out.append(f[a:a + WINDOW].reshape(-1))
+        return np.stack(out)
+
+
+def _sha256(path: Path) -> str:
+    return hashlib.sha256(path.read_bytes()).hexdigest()
+
+
+def train(data: Path, out: Path, cfg: DynamicsTrainConfig, kinematics_weights: Path,
+          progress: bool = True, manifest_name: str | None = "dynamics") -> dict:
+    """Train (or resume) DynamicsNet and write `out`; returns the manifest summary."""
+    from services.dynamics.vec_env import VecEnv
+    from services.weights.manifest import update_entry
+
+    torch.set_num_threads(2)
+    torch.manual_seed(cfg.seed)
+    rng = np.random.default_rng(cfg.seed)
+    refs = build_references(data, cfg.sequences, kinematics_weights)
+    real = RealMotion(refs, np.random.default_rng(cfg.seed + 1))
+    tcfg = TrackingConfig(episode_frames=cfg.episode_frames, angle_noise=cfg.angle_noise,
+                          vel_noise=cfg.vel_noise)
+    factory = functools.partial(make_tracking_env, refs=refs, seed=cfg.seed, config=tcfg)
+    venv = VecEnv(factory, cfg.envs, num_workers=cfg.workers)
+    obs_dim, act_dim = venv.get_attr("obs_dim")[0], venv.get_attr("act_dim")[0]
+
+    model = ActorCritic(obs_dim, act_dim, tuple(cfg.hidden), cfg.init_log_std,
+                        cfg.max_residual)
+    disc = Discriminator()
+    opt = torch.optim.Adam(model.parameters(), lr=cfg.lr)
+    dopt = torch.optim.Adam(disc.parameters(), lr=cfg.disc_lr)
+    ppo = PPOConfig(lr=cfg.lr)
+    it, samples, elapsed = 0, 0, 0.0
+    ckpt = out.with_suffix(".ckpt")
+    log_path = out.with_suffix(".log.csv")
+    if ckpt.exists():
+        c = torch.load(ckpt, weights_only=False)
+        if c["config"] != asdict(cfg):
+            raise ValueError(f"{ckpt} was made with other settings; delete it to start over")
+        model.load_state_dict(c["model"])
+        disc.load_state_dict(c["disc"])
+        opt.load_state_dict(c["opt"])
+        dopt.load_state_dict(c["dopt"])
+        it, samples, elapsed, rng = c["iteration"], c["samples"], c["elapsed_s"], c["rng"]
+        torch.set_rng_state(c["torch_rng"])
+
+    def save_ckpt() -> None:
+        tmp = ckpt.with_suffix(".ckpt.tmp")
+        torch.save({"config": asdict(cfg), "model": model.state_dict(),
+                    "disc": disc.state_dict(), "opt": opt.state_dict(),
+                    "dopt": dopt.state_dict(), "iteration": it, "samples": samples,
+                    "elapsed_s": elapsed, "rng": rng, "torch_rng": torch.get_rng_state()}, tmp)
+        tmp.replace(ckpt)
+
+    fields = ["iteration", "samples", "elapsed_s", "samples_per_s", "mean_return",
+              "mean_episode_len", "imitation", "amp_reward", "power", "disc_acc", "disc_loss",
+              "policy_loss", "value_loss", "approx_kl", "clip_frac", "action_std"]
+    new_log = not log_path.exists() or it == 0
+    log_f = log_path.open("w" if new_log else "a", newline="")
+    log = csv.DictWriter(log_f, fieldnames=fields)
+    if new_log:
+        log.writeheader()
+
+    N, H = cfg.envs, cfg.horizon
+    obs = venv.reset()
+    hist = np.zeros((N, WINDOW, FRAME_DIM), np.float32)
+    fresh = np.ones(N, bool)
+    ep_ret, ep_len = np.zeros(N), np.zeros(N)
+    done_ret: list[float] = []
+    done_len: list[float] = []
+    t_start = time.monotonic() - elapsed
+    last_ckpt = time.monotonic()
+    rec: dict = {}
+    bar = tqdm(disable=not progress, desc="dynamics", unit="it")
+    while True:
+        elapsed = time.monotonic() - t_start
+        if elapsed > cfg.minutes * 60 or (cfg.max_iterations and it >= cfg.max_iterations):
+            break
+        t_it = time.monotonic()
+        buf = {k: [] for k in ("obs", "act", "logp", "val", "rew", "done", "term", "nval",
+                               "fake")}
+        imit, ampr, pw = [], [], []
+        for _ in range(H):
+            ot = torch.as_tensor(obs)
+            a, logp, v = model.act(ot)
+            step = venv.step(model.residual(a).numpy().astype(np.float64))
+            feats = amp_features(step.info)
+            hist = np.roll(hist, -1, axis=1)
+            hist[:, -1] = feats
+            hist[fresh] = feats[fresh][:, None]
+            win = hist.reshape(N, -1)
+            r_amp = disc.reward(torch.as_tensor(win)).numpy()
+            r_task = step.info["reward_task"]
+            reward = np.where(step.info["unstable"], 0.0,
+                              cfg.task_weight * r_task + cfg.amp_weight * r_amp)
+            done = step.done
+            nval = np.zeros(N)
+            if done.any():
+                with torch.no_grad():
+                    nval[done] = model.distribution(
+                        torch.as_tensor(step.final_obs[done]))[1].numpy()
+            for k, x in (("obs", obs), ("act", a.numpy()), ("logp", logp.numpy()),
+                         ("val", v.numpy()), ("rew", reward), ("done", done),
+                         ("term", step.terminated), ("nval", nval), ("fake", win)):
+                buf[k].append(np.asarray(x))
+            imit.append(step.info["imitation"].mean())
+            ampr.append(r_amp.mean())
+            pw.append(step.info["power"].mean())
+            ep_ret += reward
+            ep_len += 1
+            for i in np.flatnonzero(done):
+                done_ret.append(ep_ret[i])
+                done_len.append(ep_len[i])
+                ep_ret[i] = ep_len[i] = 0
+            fresh = done.copy()
+            obs = step.obs
+        with torch.no_grad():
+            last_v = model.distribution(torch.as_tensor(obs))[1].numpy()
+        roll = Rollout(obs=np.stack(buf["obs"]), actions=np.stack(buf["act"]),
+                       logp=np.stack(buf["logp"]), values=np.stack(buf["val"]),
+                       rewards=np.stack(buf["rew"]), dones=np.stack(buf["done"]).astype(float),
+                       terminal=np.stack(buf["term"]).astype(float), last_values=last_v,
+                       next_values=np.stack(buf["nval"]))
+        model.norm.update(torch.as_tensor(roll.obs.reshape(-1, obs_dim)))
+        fake = np.stack(buf["fake"]).reshape(-1, hist.shape[1] * hist.shape[2])
+        dstats: dict[str, float] = {}
+        for _ in range(cfg.disc_updates):
+            fb = fake[rng.choice(fake.shape[0], size=min(cfg.disc_batch, fake.shape[0]))]
+            rb = real.sample(fb.shape[0])
+            disc.norm.update(torch.as_tensor(np.concatenate([rb, fb])))
+            dl, dstats = disc.loss(torch.as_tensor(rb), torch.as_tensor(fb))
+            dopt.zero_grad()
+            dl.backward()
+            dopt.step()
+        pstats = update(model, opt, roll, ppo, rng)
+        it += 1
+        samples += N * H
+        elapsed = time.monotonic() - t_start
+        rec = {"iteration": it, "samples": samples, "elapsed_s": round(elapsed, 1),
+               "samples_per_s": round(N * H / (time.monotonic() - t_it), 1),
+               "mean_return": float(np.mean(done_ret[-100:])) if done_ret else float("nan"),
+               "mean_episode_len": float(np.mean(done_len[-100:])) if done_len else float("nan"),
+               "imitation": float(np.mean(imit)), "amp_reward": float(np.mean(ampr)),
+               "power": float(np.mean(pw)), "disc_acc": dstats.get("disc_acc", float("nan")),
+               "disc_loss": dstats.get("disc_loss", float("nan")),
+               "action_std": float(model.log_std.exp().mean()), **pstats}
+        log.writerow({k: rec.get(k) for k in fields})
+        log_f.flush()
+        bar.update(1)
+        bar.set_postfix(ret=f"{rec['mean_return']:.2f}", len=f"{rec['mean_episode_len']:.0f}",
+                        sps=f"{rec['samples_per_s']:.0f}", dacc=f"{rec['disc_acc']:.2f}")
+        if time.monotonic() - last_ckpt > cfg.checkpoint_minutes * 60:
+            save_ckpt()
+            last_ckpt = time.monotonic()
+    save_ckpt()
+    venv.close()
+    log_f.close()
+    bar.close()
+
+    out.parent.mkdir(parents=True, exist_ok=True)
+    summary = {
+        "file": out.name,
+        "training_data": {"dir": str(data), "sequences": len(refs),
+                          "hours": round(sum(r.num_frames for r in refs) / 60 / 3600, 3)},
+        "kinematics_sha256": _sha256(kinematics_weights),
+        "config": asdict(cfg),
+        "iterations": it,
+        "samples": samples,
+        "wall_time_min": round(elapsed / 60, 2),
+        "machine": f"{platform.machine()}, {cfg.workers} env workers",
+        "last_log": {k: rec.get(k) for k in fields},
+    }
+    tmp = out.with_suffix(".tmp")
+    torch.save({"kind": "dynamics", "policy_config": model.config,
+                "disc_config": disc.config, "policy": model.state_dict(),
+                "disc": disc.state_dict(), "train": summary}, tmp)
+    tmp.replace(out)
+    summary["sha256"] = _sha256(out)
+    if manifest_name:
+        update_entry(out.parent, manifest_name, summary)
+    return summary

@@ -1,0 +1,231 @@
+"""The activities a procedural programme is made of, and a random programme for training data.
+
+Every activity starts and ends with both feet planted side by side, so any sequence of them is
+a valid programme: a `Walk` always begins with gait initiation from standing and ends with
+gait termination (a closing step) back to standing.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+
+from services.motion.gait_params import (
+    PATHOLOGIES,
+    GaitParams,
+    Pathology,
+    Subject,
+    natural_cadence,
+)
+
+
+@dataclass(frozen=True)
+class Stand:
+    """Quiet standing for `duration` s, optionally shifting the weight from foot to foot."""
+
+    duration: float = 2.0
+    weight_shift: bool = False
+    shift_period: float = 3.0  # s for a full left-right-left cycle
+    sway_m: float = 0.004  # postural sway amplitude
+
+    def __post_init__(self) -> None:
+        if not 0.1 <= self.duration <= 3600.0:
+            raise ValueError(f"Stand.duration={self.duration} outside 0.1–3600 s")
+        if not 1.0 <= self.shift_period <= 20.0:
+            raise ValueError(f"Stand.shift_period={self.shift_period} outside 1–20 s")
+        if not 0.0 <= self.sway_m <= 0.03:
+            raise ValueError(f"Stand.sway_m={self.sway_m} outside 0–0.03 m")
+
+
+@dataclass(frozen=True)
+class Walk:
+    """Walk `steps` steps (first step and closing step included) with gait `gait`, turning by
+    `turn_deg` (counter-clockwise positive, up to ±180°) spread over the middle steps."""
+
+    steps: int = 8
+    gait: GaitParams = field(default_factory=GaitParams)
+    turn_deg: float = 0.0
+    lead: int = 0  # foot that steps first: 0 left, 1 right
+
+    def __post_init__(self) -> None:
+        if not 2 <= self.steps <= 100000:
+            raise ValueError(f"Walk.steps={self.steps} must be >= 2 (initiation + closing)")
+        if abs(self.turn_deg) > 180.0:
+            raise ValueError(f"Walk.turn_deg={self.turn_deg} beyond ±180°")
+        if self.turn_deg and self.steps < 4:
+            raise ValueError("Walk: a turn while walking needs at least 4 steps")
+        if self.lead not in (0, 1):
+            raise ValueError(f"Walk.lead={self.lead} must be 0 (left) or 1 (right)")
+
+
+@dataclass(frozen=True)
+class TurnInPlace:
+    """Turn on the spot by `angle_deg` (counter-clockwise positive, up to ±180°) in small steps."""
+
+    angle_deg: float = 90.0
+    step_time: float = 0.65  # s per step (swing + double support)
+
+    def __post_init__(self) -> None:
+        if not 10.0 <= abs(self.angle_deg) <= 180.0:
+            raise ValueError(f"TurnInPlace.angle_deg={self.angle_deg}: |angle| must be 10–180°")
+        if not 0.4 <= self.step_time <= 2.0:
+            raise ValueError(f"TurnInPlace.step_time={self.step_time} outside 0.4–2 s")
+
+
+@dataclass(frozen=True)
+class SideSteps:
+    """`steps` sideways step-and-close cycles toward `direction` (+1 left, -1 right)."""
+
+    steps: int = 3
+    direction: int = 1
+    step_length: float = 0.3  # lateral travel per cycle, m
+    step_time: float = 0.7  # s per single step (swing + double support)
+
+    def __post_init__(self) -> None:
+        if not 1 <= self.steps <= 1000:
+            raise ValueError(f"SideSteps.steps={self.steps} outside 1–1000")
+        if self.direction not in (1, -1):
+            raise ValueError(f"SideSteps.direction={self.direction} must be +1 or -1")
+        if not 0.1 <= self.step_length <= 0.6:
+            raise ValueError(f"SideSteps.step_length={self.step_length} outside 0.1–0.6 m")
+        if not 0.45 <= self.step_time <= 2.0:
+            raise ValueError(f"SideSteps.step_time={self.step_time} outside 0.45–2 s")
+
+
+@dataclass(frozen=True)
+class BackwardSteps:
+    """Walk backwards `steps` steps (closing step included) at `speed` m/s."""
+
+    steps: int = 4
+    speed: float = 0.5
+    lead: int = 0
+
+    def __post_init__(self) -> None:
+        if not 2 <= self.steps <= 1000:
+            raise ValueError(f"BackwardSteps.steps={self.steps} must be >= 2")
+        if not 0.2 <= self.speed <= 1.0:
+            raise ValueError(f"BackwardSteps.speed={self.speed} outside 0.2–1.0 m/s")
+        if self.lead not in (0, 1):
+            raise ValueError(f"BackwardSteps.lead={self.lead} must be 0 or 1")
+
+
+Activity = Stand | Walk | TurnInPlace | SideSteps | BackwardSteps
+
+
+def draw_subject(rng: np.random.Generator) -> Subject:
+    """A random adult: height 1.45–2.0 m, BMI 16–40 (mode ≈ 24), mass clipped to 40–130 kg."""
+    height = float(rng.uniform(1.45, 2.0))
+    bmi = float(np.clip(rng.lognormal(math.log(24.5), 0.17), 16.0, 40.0))
+    mass = float(np.clip(bmi * height**2, 40.0, 130.0))
+    return Subject(height_m=height, mass_kg=mass)
+
+
+def draw_pathology(rng: np.random.Generator) -> Pathology | None:
+    """No pathology with probability 0.7, else one of PATHOLOGIES at severity 0.4–1."""
+    if rng.random() >= 0.3:
+        return None
+    kind = str(rng.choice(PATHOLOGIES))
+    side: int | None = int(rng.integers(2))
+    if kind == "crouch" or (kind in ("stiff_knee", "reduced_arm_swing") and rng.random() < 0.3):
+        side = None
+    return Pathology(kind, side, float(rng.uniform(0.4, 1.0)))
+
+
+def draw_gait(
+    rng: np.random.Generator, subject: Subject, pathology: Pathology | None
+) -> GaitParams:
+    """Random gait: speed 0.3–2.0 m/s (mostly near 1.2), cadence within ±12 % of natural,
+    step width 6–17 cm, toe-out 0–12°, arm swing ×0.5–1.4, trunk lean 0–9°."""
+    if rng.random() < 0.7:
+        speed = float(np.clip(rng.normal(1.2, 0.3), 0.3, 2.0))
+    else:
+        speed = float(rng.uniform(0.3, 2.0))
+    if pathology is not None and pathology.kind in ("crouch", "stiff_knee", "antalgic"):
+        speed = min(speed, 1.3)
+    cadence = natural_cadence(speed, subject.height_m) * float(rng.uniform(0.88, 1.12))
+    return GaitParams(
+        speed=speed,
+        cadence=float(np.clip(cadence, 40.0, 180.0)),
+        step_width=float(rng.uniform(0.06, 0.17)),
+        toe_out_deg=float(rng.uniform(0.0, 12.0)),
+        arm_swing=float(rng.uniform(0.5, 1.4)),
+        trunk_lean_deg=float(rng.uniform(0.0, 9.0)),
+        pathology=pathology,
+    )
+
+
+def _walk_gait(rng: np.random.Generator, base: GaitParams, subject: Subject) -> GaitParams:
+    """base with the speed varied by ±20 % and the same cadence ratio to natural."""
+    ratio = (base.cadence or natural_cadence(base.speed, subject.height_m)) / natural_cadence(
+        base.speed, subject.height_m
+    )
+    speed = float(np.clip(base.speed * rng.uniform(0.8, 1.2), 0.3, 2.0))
+    cadence = float(np.clip(natural_cadence(speed, subject.height_m) * ratio, 40.0, 180.0))
+    return replace(base, speed=speed, cadence=cadence)
+
+
+def estimate_duration(act: Activity, subject: Subject) -> float:
+    """Rough duration (s) of an activity, for filling a programme."""
+    if isinstance(act, Stand):
+        return act.duration
+    if isinstance(act, Walk):
+        step = 60.0 / (act.gait.cadence or natural_cadence(act.gait.speed, subject.height_m))
+        return 1.0 + act.steps * step
+    if isinstance(act, TurnInPlace):
+        return 0.6 + (math.ceil(abs(act.angle_deg) / 40.0) + 1) * act.step_time
+    if isinstance(act, SideSteps):
+        return 0.6 + 2 * act.steps * act.step_time
+    step = 60.0 / natural_cadence(act.speed, subject.height_m)
+    return 1.0 + act.steps * step
+
+
+def random_programme(rng: np.random.Generator, subject: Subject, seconds: float) -> list[Activity]:
+    """A random programme at least `seconds` long: standing first, then walks (straight, with
+    turns up to 180°), turns on the spot, side steps, backward steps and standing (with or
+    without weight shifting). One gait style (and possibly one pathology) per programme."""
+    pathology = draw_pathology(rng)
+    base = draw_gait(rng, subject, pathology)
+    prog: list[Activity] = [Stand(duration=float(rng.uniform(0.5, 2.0)))]
+    total = 0.3 + prog[0].duration
+    while total < seconds + 1.0:
+        r = rng.random()
+        act: Activity
+        if r < 0.45:
+            act = Walk(
+                int(rng.integers(4, 15)), _walk_gait(rng, base, subject), lead=int(rng.integers(2))
+            )
+        elif r < 0.58:
+            turn = float(rng.uniform(45.0, 180.0) * rng.choice([-1.0, 1.0]))
+            steps = max(math.ceil(abs(turn) / 45.0) + 3, int(rng.integers(6, 13)))
+            act = Walk(
+                steps, _walk_gait(rng, base, subject), turn_deg=turn, lead=int(rng.integers(2))
+            )
+        elif r < 0.68:
+            act = TurnInPlace(
+                float(rng.uniform(30.0, 180.0) * rng.choice([-1.0, 1.0])),
+                step_time=float(rng.uniform(0.55, 0.9)),
+            )
+        elif r < 0.78:
+            act = SideSteps(
+                int(rng.integers(1, 4)),
+                int(rng.choice([-1, 1])),
+                step_length=float(rng.uniform(0.2, 0.4)),
+                step_time=float(rng.uniform(0.6, 0.95)),
+            )
+        elif r < 0.86:
+            act = BackwardSteps(
+                int(rng.integers(3, 7)),
+                speed=float(rng.uniform(0.3, 0.7)),
+                lead=int(rng.integers(2)),
+            )
+        else:
+            act = Stand(
+                duration=float(rng.uniform(1.0, 4.0)),
+                weight_shift=bool(rng.random() < 0.5),
+                shift_period=float(rng.uniform(1.5, 3.5)),
+            )
+        prog.append(act)
+        total += estimate_duration(act, subject)
+    return prog
