@@ -1,0 +1,166 @@
+"""Inference: DynamicsNet drives the humanoid through a whole session, with fall recovery.
+
+Fall recovery (DESIGN §1, §6): a history buffer holds the last second of KinematicsNet outputs
+and simulated root positions. A fall is the root below β_z = 0.30 m *and* the discriminator's
+probability that the last 10 frames look like real motion below β_φ = 0.7 (or a diverged
+simulation). On a fall at frame t, with s = t − N: the root is reset to
+p_sim(s) + Δp_kin(s..t) (the estimate's integrated root displacement), the pose to the FA
+estimate, the root velocity has the contact foot's velocity subtracted, and the body is lifted
+so its lowest point is ≥ 5 cm above the floor. Frames s+1..t are replaced by the cached
+estimate placed on that trajectory and marked `source` = 1 (recovered); simulated frames are 0.
+During recovered frames torques are zero and the GRF is the insoles' vertical force.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from services.body import humanoid as hum
+from services.body.skeleton import FOOT_JOINTS, KEY_JOINTS, Skeleton
+from services.dynamics.amp import WINDOW, Discriminator, frame_features
+from services.dynamics.env import HumanoidEnv
+from services.dynamics.policy import ActorCritic
+from services.dynamics.reference import Reference
+from services.dynamics.state_difference import SimState
+
+RESULT_KEYS = ("root_pos", "joint_quat", "joint_pos", "torque", "grf", "contact", "source")
+ROOT_KEY = KEY_JOINTS.index(0)
+FOOT_KEYS = (KEY_JOINTS.index(FOOT_JOINTS[0]), KEY_JOINTS.index(FOOT_JOINTS[1]))
+
+
+@dataclass(frozen=True)
+class RecoveryConfig:
+    buffer_s: float = 1.0
+    min_root_height: float = 0.30  # β_z, m
+    min_disc_prob: float = 0.70  # β_φ
+    lift_m: float = 0.05
+
+
+class DynamicsNet:
+    """The trained policy and discriminator; `zero_residual` gives plain PD tracking."""
+
+    def __init__(self, policy: ActorCritic, disc: Discriminator, zero_residual: bool = False,
+                 name: str = "") -> None:
+        self.policy, self.disc = policy.eval(), disc.eval()
+        self.zero_residual = zero_residual
+        self.name = name
+
+    @classmethod
+    def load(cls, path: Path, zero_residual: bool = False) -> DynamicsNet:
+        if not path.exists():
+            raise FileNotFoundError(f"DynamicsNet weights not found at {path}; run "
+                                    "`grip train dynamics` or check GRIP_WEIGHTS_DIR")
+        ck = torch.load(path, map_location="cpu", weights_only=False)
+        if ck.get("kind") != "dynamics":
+            raise ValueError(f"{path} is not a DynamicsNet checkpoint")
+        c = ck["policy_config"]
+        policy = ActorCritic(c["obs_dim"], c["act_dim"], tuple(c["hidden"]), c["init_log_std"],
+                             c["max_residual"])
+        policy.load_state_dict(ck["policy"])
+        disc = Discriminator(tuple(ck["disc_config"]["hidden"]))
+        disc.load_state_dict(ck["disc"])
+        return cls(policy, disc, zero_residual, name=path.name)
+
+    @torch.no_grad()
+    def residual(self, obs: np.ndarray) -> np.ndarray:
+        if self.zero_residual:
+            return np.zeros(hum.NUM_HINGES)
+        a, _, _ = self.policy.act(torch.as_tensor(obs)[None], deterministic=True)
+        return self.policy.residual(a)[0].numpy().astype(np.float64)
+
+    @torch.no_grad()
+    def real_probability(self, window: np.ndarray) -> float:
+        return float(self.disc.probability(torch.as_tensor(window.reshape(1, -1)))[0])
+
+
+def _amp_frame(state: SimState) -> np.ndarray:
+    return frame_features(**state.amp_inputs())
+
+
+class _Recorder:
+    """Result arrays of a rollout, filled frame by frame."""
+
+    def __init__(self, T: int) -> None:
+        self.a = {"root_pos": np.zeros((T, 3)), "joint_quat": np.zeros((T, 24, 4)),
+                  "joint_pos": np.zeros((T, 24, 3)), "torque": np.zeros((T, 23, 3)),
+                  "grf": np.zeros((T, 2, 3)), "contact": np.zeros((T, 2)),
+                  "source": np.zeros(T)}
+
+    def simulated(self, t: int, s: SimState) -> None:
+        local, root = hum.qpos_to_pose(s.qpos)
+        self.a["root_pos"][t] = root
+        self.a["joint_quat"][t] = local
+        self.a["joint_pos"][t] = s.body_pos
+        self.a["torque"][t] = s.torque.reshape(23, 3)
+        self.a["grf"][t] = s.foot_force
+        self.a["contact"][t] = s.foot_contact
+        self.a["source"][t] = 0.0
+
+
+def rollout(ref: Reference, net: DynamicsNet, cfg: RecoveryConfig | None = None,
+            env: HumanoidEnv | None = None, force_fall_at: int | None = None
+            ) -> dict[str, np.ndarray]:
+    """Simulate the whole reference; returns the RESULT arrays (float32) plus `fps`.
+
+    `force_fall_at` knocks the humanoid down at that frame (tests of the recovery path).
+    """
+    cfg = cfg or RecoveryConfig()
+    env = env or HumanoidEnv(ref.height_m, ref.mass_kg)
+    skel = Skeleton(ref.height_m)
+    T = ref.num_frames
+    N = max(1, int(round(cfg.buffer_s * ref.fps)))
+    rec = _Recorder(T)
+    state = env.reset(ref, 0)
+    rec.simulated(0, state)
+    hist = np.repeat(_amp_frame(state)[None], WINDOW, axis=0)
+    est_root = ref.est_root_pos  # integrated estimate: only its displacements are used
+    for t in range(1, T):
+        obs = env.observation(ref, t)
+        res = env.step(ref.targets[t] + net.residual(obs))
+        state = res.state
+        if force_fall_at is not None and t == force_fall_at:
+            q = state.qpos.copy()
+            q[2] = 0.15  # lying face down, pelvis on the floor
+            q[hum.QPOS_ROOT_QUAT] = [np.sqrt(0.5), 0.0, np.sqrt(0.5), 0.0]
+            state = env.reset(None, qpos=q, qvel=np.zeros(hum.NV))
+        rec.simulated(t, state)
+        hist = np.roll(hist, -1, axis=0)
+        hist[-1] = _amp_frame(state)
+        fallen = res.unstable or (state.root_height < cfg.min_root_height
+                                  and net.real_probability(hist) < cfg.min_disc_prob)
+        if not fallen:
+            continue
+        s = max(0, t - N)
+        base = rec.a["root_pos"][s] - est_root[s]
+        for k in range(s + 1, t + 1):  # the cached estimate, placed on the recovered path
+            root = base + est_root[k]
+            pos, _ = skel.fk(ref.local_quat[k], root)
+            rec.a["root_pos"][k] = root
+            rec.a["joint_quat"][k] = ref.local_quat[k]
+            rec.a["joint_pos"][k] = pos
+            rec.a["torque"][k] = 0.0
+            rec.a["grf"][k] = 0.0
+            rec.a["grf"][k, :, 2] = ref.insole_grf[k]
+            rec.a["contact"][k] = ref.insole_contact[k]
+            rec.a["source"][k] = 1.0
+        qpos = hum.pose_to_qpos(ref.local_quat[t], rec.a["root_pos"][t])
+        qvel = ref.est_qvel[t].copy()
+        stance = ref.insole_contact[t] > 0.5
+        if stance.any():  # the contact foot stays put: remove its velocity from the root's
+            foot = ref.key_vel[t, [FOOT_KEYS[i] for i in np.flatnonzero(stance)]].mean(axis=0)
+            qvel[hum.QVEL_ROOT_LIN] -= foot
+        env.reset(None, qpos=qpos, qvel=qvel)
+        lift = cfg.lift_m - env.foot_clearance()
+        if lift > 0:
+            qpos[2] += lift
+        state = env.reset(None, qpos=qpos, qvel=qvel)
+        rec.a["root_pos"][t] = qpos[:3]
+        rec.a["joint_pos"][t] = state.body_pos
+        hist[:] = _amp_frame(state)[None]
+    out = {k: v.astype(np.float32) for k, v in rec.a.items()}
+    out["fps"] = np.array(ref.fps)
+    return out

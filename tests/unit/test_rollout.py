@@ -1,0 +1,57 @@
+"""Rollout with fall recovery: result layout, a forced fall triggers recovery, the output
+stays continuous, and no external force is ever applied."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from services.dynamics.amp import Discriminator
+from services.dynamics.env import OBS_DIM, HumanoidEnv
+from services.dynamics.policy import ActorCritic
+from services.dynamics.reference import Reference
+from services.dynamics.rollout import RESULT_KEYS, DynamicsNet, RecoveryConfig, rollout
+from services.motion.procedural import generate_motion
+
+
+@pytest.fixture(scope="module")
+def ref() -> Reference:
+    return Reference.from_motion(generate_motion(11, 3.0), name="walk")
+
+
+@pytest.fixture(scope="module")
+def net() -> DynamicsNet:
+    import torch
+
+    torch.manual_seed(0)
+    return DynamicsNet(ActorCritic(OBS_DIM, 69, hidden=(32,)), Discriminator(hidden=(16,)),
+                       zero_residual=True)
+
+
+def test_result_layout_and_no_external_force(ref, net):
+    env = HumanoidEnv(ref.height_m, ref.mass_kg)
+    out = rollout(ref, net, env=env)
+    T = ref.num_frames
+    shapes = {"root_pos": (T, 3), "joint_quat": (T, 24, 4), "joint_pos": (T, 24, 3),
+              "torque": (T, 23, 3), "grf": (T, 2, 3), "contact": (T, 2), "source": (T,)}
+    for k in RESULT_KEYS:
+        assert out[k].shape == shapes[k] and np.isfinite(out[k]).all(), k
+    assert float(out["fps"]) == 60.0
+    assert not env.data.xfrc_applied.any() and not env.data.qfrc_applied.any()
+    assert np.abs(np.linalg.norm(out["joint_quat"], axis=-1) - 1).max() < 1e-4
+    # the humanoid carries its weight through the feet while simulated
+    sim = out["source"] == 0
+    mg = ref.mass_kg * 9.81
+    assert 0.5 * mg < out["grf"][sim, :, 2].sum(-1).mean() < 1.5 * mg
+
+
+def test_forced_fall_triggers_recovery_and_output_is_continuous(ref, net):
+    out = rollout(ref, net, RecoveryConfig(), force_fall_at=90)
+    src = out["source"]
+    assert src[90] == 1 and src[31:91].all()  # the last second before the fall is recovered
+    assert src[:31].sum() == 0
+    assert (src[95:] == 0).any()  # simulation resumed after the reset
+    step = np.linalg.norm(np.diff(out["root_pos"], axis=0), axis=-1)
+    assert step.max() < 0.08  # no jump: < 4.8 m/s between frames
+    # after recovery the pelvis is back at walking height, not on the floor
+    assert out["root_pos"][91:100, 2].min() > 0.6
