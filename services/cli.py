@@ -174,6 +174,43 @@ def eval_kinematics(
                f"{rows['with_insoles']['frames']} frames)")
 
 
+@eval_app.command("dynamics")
+def eval_dynamics(
+    data: Path = typer.Option(..., help="directory of unseen sessions with truth"),
+    as_json: bool = typer.Option(False, "--json"),
+    rows: str = typer.Option("abcd", help="rows to compute (a, b, c, d)"),
+    markdown_out: Path = typer.Option(None, "--markdown", help="also write the table here"),
+    workers: int = typer.Option(2, help="processes"),
+) -> None:
+    """The DynamicsNet evaluation table: kinematic baseline, PD, policy, policy w/o insoles."""
+    from services.dynamics.evaluate import Models, evaluate, markdown
+    from services.dynamics.rollout import DynamicsNet
+    from services.kinematics.infer import load_model
+
+    masked = _weights("kinematics_nopressure.pt")
+    models = Models(kinematics=load_model(_weights("kinematics.pt")),
+                    kinematics_masked=load_model(masked) if masked.exists() else None,
+                    dynamics=DynamicsNet.load(_weights("dynamics.pt")),
+                    pd_only=DynamicsNet.load(_weights("dynamics.pt"), zero_residual=True))
+    table = evaluate(sorted(data.glob("*.npz")), models, rows, workers)
+    md = markdown(table)
+    if markdown_out:
+        markdown_out.write_text(md + "\n")
+    typer.echo(json.dumps(table, indent=2) if as_json else md)
+
+
+@bench_app.command("dynamics")
+def bench_dynamics() -> None:
+    """DynamicsNet rollout real-time factor on one core."""
+    from services.dynamics.bench import bench
+    from services.dynamics.rollout import DynamicsNet
+    from services.kinematics.infer import load_model
+
+    r = bench(DynamicsNet.load(_weights("dynamics.pt")), load_model(_weights("kinematics.pt")))
+    typer.echo(f"rollout: {r['realtime_factor']:.1f}x real time "
+               f"({r['frames_per_s']:.0f} frames/s, {r['seconds']:.0f} s session, one core)")
+
+
 @bench_app.command("kinematics")
 def bench_kinematics(weights: Path = typer.Option(None)) -> None:
     """KinematicsNet frames/s on one core, whole-sequence and frame-by-frame."""

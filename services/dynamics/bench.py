@@ -1,0 +1,33 @@
+"""Rollout speed of DynamicsNet on one core (a benchmark: it measures and prints)."""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+import torch
+
+from services.dynamics.reference import Reference
+from services.dynamics.rollout import DynamicsNet, rollout
+
+
+def bench(net: DynamicsNet, kinematics, seconds: float = 10.0, seed: int = 4242,
+          repeats: int = 3) -> dict[str, float]:
+    """Real-time factor (simulated seconds per wall second) of a whole-session rollout."""
+    from services.kinematics.infer import estimate
+    from services.motion.procedural import generate_motion
+    from services.sensors.noise import NoiseModel
+    from services.sensors.synth import motion_to_session
+
+    torch.set_num_threads(1)
+    rng = np.random.default_rng(seed)
+    session = motion_to_session(generate_motion(seed, seconds), NoiseModel(), rng)
+    ref = Reference.from_estimate(estimate(session, kinematics), session, with_truth=False)
+    walls = []
+    for _ in range(repeats):
+        t = time.perf_counter()
+        rollout(ref, net)
+        walls.append(time.perf_counter() - t)
+    wall = float(np.median(walls))
+    return {"seconds": seconds, "wall_s": wall, "realtime_factor": seconds / wall,
+            "frames_per_s": ref.num_frames / wall}
