@@ -7,6 +7,7 @@ and one entry here.
 
 from __future__ import annotations
 
+import functools
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -18,6 +19,7 @@ import numpy as np
 from services.body.skeleton import Skeleton
 
 Progress = Callable[[str, float], None]
+StageProgress = Callable[[float], None]
 
 
 class PipelineCancelled(RuntimeError):  # noqa: N818 (the name is the contract)
@@ -53,7 +55,7 @@ class PipelineResult:
         return path
 
 
-def _validate(ctx: Context) -> None:
+def _validate(ctx: Context, progress: StageProgress) -> None:
     from services.sensors.format import load_session
 
     ctx.session = load_session(ctx.session_path)
@@ -62,7 +64,7 @@ def _validate(ctx: Context) -> None:
                               "duration_s": round(s.duration, 3)}
 
 
-def _kinematics(ctx: Context) -> None:
+def _kinematics(ctx: Context, progress: StageProgress) -> None:
     from services.kinematics.infer import estimate
 
     s = ctx.session
@@ -84,10 +86,31 @@ def _kinematics(ctx: Context) -> None:
     })
 
 
-STAGES: list[tuple[str, Callable[[Context], None]]] = [
+def _dynamics(ctx: Context, progress: StageProgress) -> None:
+    from services.dynamics.reference import Reference
+    from services.dynamics.rollout import rollout, shipped_dynamics
+
+    ref = Reference.from_estimate(ctx.kinematics, ctx.session, with_truth=False)
+    out = rollout(ref, shipped_dynamics(), progress=progress)
+    ctx.arrays.update(out)
+    src = out["source"]
+    ctx.metrics["dynamics"] = {"frames_simulated_pct": round(100 * float((src == 0).mean()), 2),
+                               "recoveries": int(((src[1:] > 0) & (src[:-1] == 0)).sum()
+                                                 + (src[0] > 0))}
+
+
+STAGES: list[tuple[str, Callable[[Context, StageProgress], None]]] = [
     ("validate", _validate),
     ("kinematics", _kinematics),
+    ("dynamics", _dynamics),
 ]
+
+
+def _report(on_progress: Progress | None, name: str, index: int, count: int,
+            fraction: float) -> None:
+    """Overall progress of stage `index` of `count` when it is `fraction` done."""
+    if on_progress is not None:
+        on_progress(name, (index + fraction) / count)
 
 
 def stage_names() -> list[str]:
@@ -113,7 +136,7 @@ def process(session_path: Path, on_progress: Progress | None = None,
         if on_progress:
             on_progress(name, i / n)
         t = time.perf_counter()
-        fn(ctx)
+        fn(ctx, functools.partial(_report, on_progress, name, i, n))
         timings[name] = round(time.perf_counter() - t, 4)
     if on_progress:
         on_progress("done", 1.0)

@@ -13,7 +13,9 @@ During recovered frames torques are zero and the GRF is the insoles' vertical fo
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
+from functools import lru_cache
 from pathlib import Path
 
 import numpy as np
@@ -77,8 +79,18 @@ class DynamicsNet:
         return float(self.disc.probability(torch.as_tensor(window.reshape(1, -1)))[0])
 
 
-def _amp_frame(state: SimState) -> np.ndarray:
-    return frame_features(**state.amp_inputs())
+@lru_cache(maxsize=2)
+def shipped_dynamics(name: str = "dynamics.pt") -> DynamicsNet:
+    """The DynamicsNet shipped in the weights directory (loaded once per process)."""
+    from services.settings import get_settings
+
+    return DynamicsNet.load(get_settings().weights_dir / name)
+
+
+def _window(inputs: list[dict[str, np.ndarray]]) -> np.ndarray:
+    """AMP features of consecutive states, flattened to one discriminator sample."""
+    batch = {k: np.stack([d[k] for d in inputs]) for k in inputs[0]}
+    return frame_features(**batch).reshape(-1)
 
 
 class _Recorder:
@@ -102,11 +114,12 @@ class _Recorder:
 
 
 def rollout(ref: Reference, net: DynamicsNet, cfg: RecoveryConfig | None = None,
-            env: HumanoidEnv | None = None, force_fall_at: int | None = None
-            ) -> dict[str, np.ndarray]:
+            env: HumanoidEnv | None = None, force_fall_at: int | None = None,
+            progress: Callable[[float], None] | None = None) -> dict[str, np.ndarray]:
     """Simulate the whole reference; returns the RESULT arrays (float32) plus `fps`.
 
-    `force_fall_at` knocks the humanoid down at that frame (tests of the recovery path).
+    `force_fall_at` knocks the humanoid down at that frame (tests of the recovery path);
+    `progress(fraction)` is called about once a simulated second.
     """
     cfg = cfg or RecoveryConfig()
     env = env or HumanoidEnv(ref.height_m, ref.mass_kg)
@@ -116,9 +129,13 @@ def rollout(ref: Reference, net: DynamicsNet, cfg: RecoveryConfig | None = None,
     rec = _Recorder(T)
     state = env.reset(ref, 0)
     rec.simulated(0, state)
-    hist = np.repeat(_amp_frame(state)[None], WINDOW, axis=0)
+    # AMP inputs of the last WINDOW states; featurised only when the root is low enough for
+    # the discriminator to matter.
+    recent = [{k: np.array(v) for k, v in state.amp_inputs().items()}] * WINDOW
     est_root = ref.est_root_pos  # integrated estimate: only its displacements are used
     for t in range(1, T):
+        if progress is not None and t % N == 0:
+            progress(t / T)
         obs = env.observation(ref, t)
         res = env.step(ref.targets[t] + net.residual(obs))
         state = res.state
@@ -128,10 +145,9 @@ def rollout(ref: Reference, net: DynamicsNet, cfg: RecoveryConfig | None = None,
             q[hum.QPOS_ROOT_QUAT] = [np.sqrt(0.5), 0.0, np.sqrt(0.5), 0.0]
             state = env.reset(None, qpos=q, qvel=np.zeros(hum.NV))
         rec.simulated(t, state)
-        hist = np.roll(hist, -1, axis=0)
-        hist[-1] = _amp_frame(state)
+        recent = [*recent[1:], {k: np.array(v) for k, v in state.amp_inputs().items()}]
         fallen = res.unstable or (state.root_height < cfg.min_root_height
-                                  and net.real_probability(hist) < cfg.min_disc_prob)
+                                  and net.real_probability(_window(recent)) < cfg.min_disc_prob)
         if not fallen:
             continue
         s = max(0, t - N)
@@ -160,7 +176,7 @@ def rollout(ref: Reference, net: DynamicsNet, cfg: RecoveryConfig | None = None,
         state = env.reset(None, qpos=qpos, qvel=qvel)
         rec.a["root_pos"][t] = qpos[:3]
         rec.a["joint_pos"][t] = state.body_pos
-        hist[:] = _amp_frame(state)[None]
+        recent = [{k: np.array(v) for k, v in state.amp_inputs().items()}] * WINDOW
     out = {k: v.astype(np.float32) for k, v in rec.a.items()}
     out["fps"] = np.array(ref.fps)
     return out
