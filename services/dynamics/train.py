@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import csv
 import functools
-import hashlib
 import platform
 import time
 from dataclasses import asdict, dataclass
@@ -26,6 +25,11 @@ from services.dynamics.env import TrackingConfig, amp_features, make_tracking_en
 from services.dynamics.policy import ActorCritic
 from services.dynamics.ppo import PPOConfig, Rollout, update
 from services.dynamics.reference import Reference
+from services.weights.checkpoint import check_resumable, file_sha256, save_atomic
+
+# Settings a resumed run may change: budget and machine, not what is learned.
+RESUMABLE_OVERRIDES = ("minutes", "max_iterations", "checkpoint_minutes", "update_threads",
+                       "workers")
 
 
 @dataclass
@@ -51,6 +55,7 @@ class DynamicsTrainConfig:
     angle_noise: float = 0.02
     vel_noise: float = 0.05
     checkpoint_minutes: float = 3.0
+    update_threads: int = 2  # torch threads for the updates (collection runs on one)
     max_iterations: int = 0  # 0: until the time budget is spent
 
 
@@ -90,17 +95,13 @@ class RealMotion:
         return np.stack(out)
 
 
-def _sha256(path: Path) -> str:
-    return hashlib.sha256(path.read_bytes()).hexdigest()
-
-
 def train(data: Path, out: Path, cfg: DynamicsTrainConfig, kinematics_weights: Path,
           progress: bool = True, manifest_name: str | None = "dynamics") -> dict:
     """Train (or resume) DynamicsNet and write `out`; returns the manifest summary."""
     from services.dynamics.vec_env import VecEnv
     from services.weights.manifest import update_entry
 
-    torch.set_num_threads(2)
+    torch.set_num_threads(1)
     torch.manual_seed(cfg.seed)
     rng = np.random.default_rng(cfg.seed)
     refs = build_references(data, cfg.sequences, kinematics_weights)
@@ -122,8 +123,7 @@ def train(data: Path, out: Path, cfg: DynamicsTrainConfig, kinematics_weights: P
     log_path = out.with_suffix(".log.csv")
     if ckpt.exists():
         c = torch.load(ckpt, weights_only=False)
-        if c["config"] != asdict(cfg):
-            raise ValueError(f"{ckpt} was made with other settings; delete it to start over")
+        check_resumable(c["config"], asdict(cfg), RESUMABLE_OVERRIDES, ckpt)
         model.load_state_dict(c["model"])
         disc.load_state_dict(c["disc"])
         opt.load_state_dict(c["opt"])
@@ -132,12 +132,10 @@ def train(data: Path, out: Path, cfg: DynamicsTrainConfig, kinematics_weights: P
         torch.set_rng_state(c["torch_rng"])
 
     def save_ckpt() -> None:
-        tmp = ckpt.with_suffix(".ckpt.tmp")
-        torch.save({"config": asdict(cfg), "model": model.state_dict(),
-                    "disc": disc.state_dict(), "opt": opt.state_dict(),
-                    "dopt": dopt.state_dict(), "iteration": it, "samples": samples,
-                    "elapsed_s": elapsed, "rng": rng, "torch_rng": torch.get_rng_state()}, tmp)
-        tmp.replace(ckpt)
+        save_atomic({"config": asdict(cfg), "model": model.state_dict(),
+                     "disc": disc.state_dict(), "opt": opt.state_dict(),
+                     "dopt": dopt.state_dict(), "iteration": it, "samples": samples,
+                     "elapsed_s": elapsed, "rng": rng, "torch_rng": torch.get_rng_state()}, ckpt)
 
     fields = ["iteration", "samples", "elapsed_s", "samples_per_s", "mean_return",
               "mean_episode_len", "imitation", "amp_reward", "power", "disc_acc", "disc_loss",
@@ -208,6 +206,7 @@ def train(data: Path, out: Path, cfg: DynamicsTrainConfig, kinematics_weights: P
                        rewards=np.stack(buf["rew"]), dones=np.stack(buf["done"]).astype(float),
                        terminal=np.stack(buf["term"]).astype(float), last_values=last_v,
                        next_values=np.stack(buf["nval"]))
+        torch.set_num_threads(cfg.update_threads)  # the env workers idle during updates
         model.norm.update(torch.as_tensor(roll.obs.reshape(-1, obs_dim)))
         fake = np.stack(buf["fake"]).reshape(-1, hist.shape[1] * hist.shape[2])
         dstats: dict[str, float] = {}
@@ -220,6 +219,7 @@ def train(data: Path, out: Path, cfg: DynamicsTrainConfig, kinematics_weights: P
             dl.backward()
             dopt.step()
         pstats = update(model, opt, roll, ppo, rng)
+        torch.set_num_threads(1)
         it += 1
         samples += N * H
         elapsed = time.monotonic() - t_start
@@ -230,7 +230,7 @@ def train(data: Path, out: Path, cfg: DynamicsTrainConfig, kinematics_weights: P
                "imitation": float(np.mean(imit)), "amp_reward": float(np.mean(ampr)),
                "power": float(np.mean(pw)), "disc_acc": dstats.get("disc_acc", float("nan")),
                "disc_loss": dstats.get("disc_loss", float("nan")),
-               "action_std": float(model.log_std.exp().mean()), **pstats}
+               "action_std": model.log_std.detach().exp().mean().item(), **pstats}
         log.writerow({k: rec.get(k) for k in fields})
         log_f.flush()
         bar.update(1)
@@ -249,7 +249,7 @@ def train(data: Path, out: Path, cfg: DynamicsTrainConfig, kinematics_weights: P
         "file": out.name,
         "training_data": {"dir": str(data), "sequences": len(refs),
                           "hours": round(sum(r.num_frames for r in refs) / 60 / 3600, 3)},
-        "kinematics_sha256": _sha256(kinematics_weights),
+        "kinematics_sha256": file_sha256(kinematics_weights),
         "config": asdict(cfg),
         "iterations": it,
         "samples": samples,
@@ -257,12 +257,10 @@ def train(data: Path, out: Path, cfg: DynamicsTrainConfig, kinematics_weights: P
         "machine": f"{platform.machine()}, {cfg.workers} env workers",
         "last_log": {k: rec.get(k) for k in fields},
     }
-    tmp = out.with_suffix(".tmp")
-    torch.save({"kind": "dynamics", "policy_config": model.config,
-                "disc_config": disc.config, "policy": model.state_dict(),
-                "disc": disc.state_dict(), "train": summary}, tmp)
-    tmp.replace(out)
-    summary["sha256"] = _sha256(out)
+    save_atomic({"kind": "dynamics", "policy_config": model.config,
+                 "disc_config": disc.config, "policy": model.state_dict(),
+                 "disc": disc.state_dict(), "train": summary}, out)
+    summary["sha256"] = file_sha256(out)
     if manifest_name:
         update_entry(out.parent, manifest_name, summary)
     return summary

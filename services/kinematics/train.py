@@ -6,7 +6,6 @@ minutes; running the same command again continues from it.
 
 from __future__ import annotations
 
-import hashlib
 import json
 import platform
 import time
@@ -20,6 +19,7 @@ from tqdm import tqdm
 from services.kinematics.data import Sequence, WindowSampler, load_dir
 from services.kinematics.features import NUM_INPUTS
 from services.kinematics.model import STAGES, KinematicsNet, split_targets
+from services.weights.checkpoint import check_resumable, file_sha256, save_atomic
 
 
 @dataclass
@@ -56,6 +56,10 @@ class TrainState:
     bad_epochs: int = 0
     elapsed_s: float = 0.0
     history: list[dict] = field(default_factory=list)
+
+
+# Settings a resumed run may change: they set the budget and the machine, not the model.
+RESUMABLE_OVERRIDES = ("minutes", "threads", "checkpoint_minutes")
 
 
 def stage_weights(seqs: list[Sequence]) -> dict[str, float]:
@@ -105,18 +109,11 @@ def _normalisation(model: KinematicsNet, seqs: list[Sequence]) -> None:
     model.in_std.copy_(torch.from_numpy(np.where(std < 1e-4, 1.0, std).astype(np.float32)))
 
 
-def file_sha256(path: Path) -> str:
-    return hashlib.sha256(path.read_bytes()).hexdigest()
-
-
 def save_weights(model: KinematicsNet, cfg: TrainConfig, out: Path, extra: dict) -> str:
     """Write the deployable checkpoint (weights + config); returns its sha256."""
-    out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = out.with_suffix(".tmp")
-    torch.save({"kind": "kinematics", "config": model.config, "num_inputs": NUM_INPUTS,
-                "mask_insoles": cfg.mask_insoles, "state_dict": model.state_dict(),
-                "train": extra}, tmp)
-    tmp.replace(out)
+    save_atomic({"kind": "kinematics", "config": model.config, "num_inputs": NUM_INPUTS,
+                 "mask_insoles": cfg.mask_insoles, "state_dict": model.state_dict(),
+                 "train": extra}, out)
     return file_sha256(out)
 
 
@@ -140,8 +137,7 @@ def train(data: Path, out: Path, cfg: TrainConfig, progress: bool = True,
     ckpt = out.with_suffix(".ckpt")
     if ckpt.exists():
         c = torch.load(ckpt, weights_only=False)
-        if c["config"] != asdict(cfg):
-            raise ValueError(f"{ckpt} was made with other settings; delete it to start over")
+        check_resumable(c["config"], asdict(cfg), RESUMABLE_OVERRIDES, ckpt)
         model.load_state_dict(c["model"])
         opt.load_state_dict(c["optimizer"])
         state = TrainState(**c["state"])
@@ -150,11 +146,9 @@ def train(data: Path, out: Path, cfg: TrainConfig, progress: bool = True,
         torch.set_rng_state(c["torch_rng"])
 
     def save_ckpt() -> None:
-        tmp = ckpt.with_suffix(".ckpt.tmp")
-        torch.save({"config": asdict(cfg), "model": model.state_dict(),
-                    "optimizer": opt.state_dict(), "state": asdict(state), "best": best_state,
-                    "rng": rng, "torch_rng": torch.get_rng_state()}, tmp)
-        tmp.replace(ckpt)
+        save_atomic({"config": asdict(cfg), "model": model.state_dict(),
+                     "optimizer": opt.state_dict(), "state": asdict(state), "best": best_state,
+                     "rng": rng, "torch_rng": torch.get_rng_state()}, ckpt)
 
     budget = cfg.minutes * 60.0
     frames = sum(s.x.shape[0] for s in train_seqs)

@@ -1,0 +1,31 @@
+"""Training checkpoints: atomic saves and the resume check shared by the trainers."""
+
+from __future__ import annotations
+
+import hashlib
+from pathlib import Path
+from typing import Any
+
+import torch
+
+
+def save_atomic(obj: Any, path: Path) -> None:
+    """torch.save to a temporary file beside `path`, then rename (never a partial file)."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(path.name + ".tmp")
+    torch.save(obj, tmp)
+    tmp.replace(path)
+
+
+def check_resumable(saved: dict, current: dict, overridable: tuple[str, ...], path: Path) -> None:
+    """Raise unless a checkpoint's settings equal the current ones, except `overridable`
+    (budget and machine settings, which do not change what is learned)."""
+    diff = sorted(k for k in set(saved) | set(current)
+                  if k not in overridable and saved.get(k) != current.get(k))
+    if diff:
+        raise ValueError(f"{path} was made with other settings ({', '.join(diff)}); "
+                         "delete it to start over")
+
+
+def file_sha256(path: Path) -> str:
+    return hashlib.sha256(path.read_bytes()).hexdigest()
