@@ -1,0 +1,46 @@
+"""DynamicsNet training: a tiny PPO + AMP run writes weights, a CSV log and a checkpoint it
+resumes from; the result loads as a DynamicsNet."""
+
+from __future__ import annotations
+
+import csv
+from pathlib import Path
+
+import pytest
+
+from services.dynamics.rollout import DynamicsNet
+from services.dynamics.train import DynamicsTrainConfig, train
+from services.kinematics.model import KinematicsNet
+from services.kinematics.train import TrainConfig, save_weights
+
+
+@pytest.fixture
+def tiny_kinematics(tmp_path) -> Path:
+    path = tmp_path / "k.pt"
+    save_weights(KinematicsNet(hidden=16, layers=1), TrainConfig(), path, {})
+    return path
+
+
+def test_tiny_training_run_resumes(synth_dir, tiny_kinematics, tmp_path):
+    out = tmp_path / "dyn.pt"
+    cfg = DynamicsTrainConfig(sequences=2, envs=2, workers=0, horizon=8, max_iterations=2,
+                              hidden=(32,), disc_batch=16)
+    s1 = train(synth_dir, out, cfg, tiny_kinematics, progress=False, manifest_name=None)
+    assert s1["iterations"] == 2 and s1["samples"] == 2 * 2 * 8
+    with out.with_suffix(".log.csv").open() as f:
+        rows = list(csv.DictReader(f))
+    assert [int(r["iteration"]) for r in rows] == [1, 2]
+    assert all(float(r["samples_per_s"]) > 0 for r in rows)
+    assert 0.0 <= float(rows[-1]["disc_acc"]) <= 1.0
+    # resuming with a larger budget continues from the checkpoint
+    cfg2 = DynamicsTrainConfig(**{**cfg.__dict__, "max_iterations": 3})
+    s2 = train(synth_dir, out, cfg2, tiny_kinematics, progress=False, manifest_name=None)
+    assert s2["iterations"] == 3 and s2["samples"] == 3 * 2 * 8
+    with out.with_suffix(".log.csv").open() as f:
+        assert [int(r["iteration"]) for r in csv.DictReader(f)] == [1, 2, 3]
+    net = DynamicsNet.load(out)
+    assert net.policy.config["hidden"] == [32]
+    # changing what is learned is refused
+    with pytest.raises(ValueError, match="other settings"):
+        train(synth_dir, out, DynamicsTrainConfig(**{**cfg.__dict__, "lr": 1.0}),
+              tiny_kinematics, progress=False, manifest_name=None)
