@@ -222,5 +222,13 @@ def bench_kinematics(weights: Path = typer.Option(None)) -> None:
                f"frame-by-frame: {r['frame_by_frame_fps']:.0f} frames/s (one core)")
 
 
+def _register_extensions() -> None:
+    from services.cli_analysis import register as register_analysis
+
+    register_analysis(app)
+
+
+_register_extensions()
+
 if __name__ == "__main__":
     app()

@@ -83,6 +83,8 @@ def _kinematics(ctx: Context, progress: StageProgress) -> None:
         "joint_pos": joint_pos.astype(np.float32),
         "contact": s.insole_contact.astype(np.float32),
         "source": np.zeros(s.num_frames, np.float32),
+        "subject_height_m": np.array(s.meta.subject.height_m),
+        "subject_mass_kg": np.array(s.meta.subject.mass_kg),
     })
 
 
@@ -99,10 +101,17 @@ def _dynamics(ctx: Context, progress: StageProgress) -> None:
                                                  + (src[0] > 0))}
 
 
+def _analysis(ctx: Context, progress: StageProgress) -> None:
+    from services.analysis.gait import analyse
+
+    ctx.metrics["gait"] = analyse(ctx.arrays, ctx.session.meta.subject)
+
+
 STAGES: list[tuple[str, Callable[[Context, StageProgress], None]]] = [
     ("validate", _validate),
     ("kinematics", _kinematics),
     ("dynamics", _dynamics),
+    ("analysis", _analysis),
 ]
 
 

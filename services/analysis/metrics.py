@@ -95,8 +95,11 @@ def vgrf_error_pct_bw(pred: np.ndarray, truth: np.ndarray, mass_kg: float, fps: 
     return float(100 * err.mean() / (mass_kg * 9.81))
 
 
-def drift_m(pred_root: np.ndarray, truth_root: np.ndarray, frame: int) -> float:
-    """Root position error at `frame` (NaN when the sequence is shorter)."""
-    if pred_root.shape[0] <= frame:
+def drift_m(pred_root: np.ndarray, truth_root: np.ndarray, frames: int) -> float:
+    """Root position error after `frames` frames (the last frame of a sequence exactly that
+    long); NaN when the sequence is shorter."""
+    n = pred_root.shape[0]
+    if n < frames:  # noqa: SIM300
         return float("nan")
-    return float(np.linalg.norm(pred_root[frame] - truth_root[frame]))
+    k = min(frames, n - 1)
+    return float(np.linalg.norm(pred_root[k] - truth_root[k]))

@@ -6,6 +6,7 @@ from pathlib import Path
 
 import numpy as np
 
+from services.analysis.metrics import drift_m
 from services.body import rotations as rot
 from services.body.skeleton import KEY_JOINTS, LEAF_JOINTS, Skeleton
 from services.kinematics.features import velocities
@@ -28,11 +29,8 @@ def score_session(session, model: KinematicsNet) -> dict[str, float]:
     rot_err = np.degrees(rot.quat_geodesic(est.global_quat, glob)).mean()
     vel = velocities(pos[:, list(KEY_JOINTS)], session.fps)
     kv = np.linalg.norm(est.key_vel - vel, axis=-1).mean()
-    n = int(round(DRIFT_SECONDS * session.fps))
-    drift = float("nan")
-    if pos.shape[0] > n:
-        root = est.integrated_root(tr["truth_root_pos"][0])
-        drift = float(np.linalg.norm(root[n] - tr["truth_root_pos"][n]))
+    root = est.integrated_root(tr["truth_root_pos"][0])
+    drift = drift_m(root, tr["truth_root_pos"], int(round(DRIFT_SECONDS * session.fps)))
     return {"lp_mpjpe_mm": 1000 * lp, "fp_mpjpe_mm": 1000 * fp, "mpjre_deg": rot_err,
             "kv_err_mps": kv, "drift_10s_m": drift, "frames": float(pos.shape[0])}
 

@@ -37,6 +37,7 @@ def update_entry(weights_dir: Path, name: str, entry: dict[str, Any]) -> dict[st
     with os.fdopen(fd, "w") as f:
         json.dump(data, f, indent=2, sort_keys=True)
         f.write("\n")
+    os.chmod(tmp, 0o644)
     os.replace(tmp, manifest_path(weights_dir))
     return current
 

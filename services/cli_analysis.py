@@ -1,0 +1,196 @@
+"""CLI commands for clinicians and gait labs: `grip report`, `grip import c3d|opensim`,
+`grip export`, `grip eval lab`. `register(app)` adds them to the `grip` Typer app."""
+
+from __future__ import annotations
+
+import json
+import zipfile
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import typer
+
+RESULT_ARRAYS = ("fps", "root_pos", "joint_quat", "joint_pos")
+
+
+def load_result(path: Path) -> dict[str, np.ndarray]:
+    """The arrays of a RESULT.npz; raises ValueError naming what is wrong."""
+    if not path.is_file():
+        raise ValueError(f"{path}: no such file")
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            arrays = {k: z[k] for k in z.files}
+    except (OSError, ValueError, zipfile.BadZipFile) as e:
+        raise ValueError(f"{path}: not a RESULT.npz archive ({e})") from None
+    missing = [k for k in RESULT_ARRAYS if k not in arrays]
+    if missing:
+        raise ValueError(f"{path}: lacks the RESULT arrays " + ", ".join(missing)
+                         + " (write it with `grip process`)")
+    return arrays
+
+
+def _subject(arrays: dict[str, np.ndarray], session: Path | None, height: float | None,
+             mass: float | None) -> dict[str, Any]:
+    """Subject from the options, else the session file, else arrays the RESULT may carry."""
+    subj: dict[str, Any] = {}
+    if session is not None:
+        from services.sensors.format import read_session
+
+        s = read_session(session).meta.subject
+        subj = {"height_m": s.height_m, "mass_kg": s.mass_kg}
+    for key, name in (("height_m", "subject_height_m"), ("mass_kg", "subject_mass_kg")):
+        if key not in subj and name in arrays:
+            subj[key] = float(np.ravel(arrays[name])[0])
+    if height is not None:
+        subj["height_m"] = height
+    if mass is not None:
+        subj["mass_kg"] = mass
+    return subj
+
+
+def _fail(message: str) -> typer.Exit:
+    typer.echo(f"error: {message}", err=True)
+    return typer.Exit(2)
+
+
+def _sub_app(app: typer.Typer, name: str, help_text: str) -> typer.Typer:
+    """The app's sub-command group `name`, created when it does not exist yet."""
+    for group in app.registered_groups:
+        if group.name == name and group.typer_instance is not None:
+            return group.typer_instance
+    sub = typer.Typer(help=help_text, no_args_is_help=True)
+    app.add_typer(sub, name=name)
+    return sub
+
+
+def report(
+    result: Path = typer.Argument(..., help="RESULT.npz from `grip process`"),
+    as_json: bool = typer.Option(False, "--json", help="print the full analysis as JSON"),
+    session: Path = typer.Option(None, help="session file, for the subject's height and mass"),
+    height: float = typer.Option(None, help="subject height, m"),
+    mass: float = typer.Option(None, help="subject mass, kg (joint moments need it)"),
+) -> None:
+    """Clinical gait report: spatio-temporal parameters, symmetry, joint angle curves."""
+    from services.analysis.gait import analyse
+    from services.analysis.report import format_report
+
+    try:
+        arrays = load_result(result)
+        analysis = analyse(arrays, _subject(arrays, session, height, mass))
+    except ValueError as e:
+        raise _fail(str(e)) from e
+    typer.echo(json.dumps(analysis, indent=2) if as_json else format_report(analysis))
+
+
+def export(
+    result: Path = typer.Argument(..., help="RESULT.npz from `grip process`"),
+    fmt: str = typer.Option(..., "--format", help="c3d, trc, mot, bvh or csv"),
+    out: Path = typer.Option(None, help="file to write (default: RESULT with the format's "
+                                        "suffix)"),
+    session: Path = typer.Option(None, help="session file, for the subject's height and mass"),
+    height: float = typer.Option(None, help="subject height, m"),
+    mass: float = typer.Option(None, help="subject mass, kg"),
+) -> None:
+    """Write a run in a gait-lab format (C3D, OpenSim .trc / .mot, BVH, CSV)."""
+    from services.analysis.exports import export as export_bytes
+
+    try:
+        arrays = load_result(result)
+        data = export_bytes(arrays, fmt, _subject(arrays, session, height, mass),
+                            name=result.stem)
+    except ValueError as e:
+        raise _fail(str(e)) from e
+    target = out or result.with_suffix("." + fmt.lower().lstrip("."))
+    target.parent.mkdir(parents=True, exist_ok=True)
+    target.write_bytes(data)
+    typer.echo(f"wrote {target} ({len(data)} bytes)")
+
+
+def _imported(session: Any, out: Path) -> str:
+    d = session.meta.devices
+    wrists = "synthetic" if d.get("left_wrist", {}).get("synthetic") else "from arm markers"
+    cover = ", ".join(f"{k} {d[k].get('plate_coverage_pct', 0):.0f} %" for k in ("left", "right"))
+    return (f"wrote {out} ({session.num_frames} frames at {session.fps:.0f} Hz, "
+            f"{session.duration:.1f} s; wrists {wrists}; stance on plates: {cover})")
+
+
+def import_c3d(
+    file: Path = typer.Argument(..., help="C3D file (markers, force plates, events)"),
+    out: Path = typer.Option(..., help="SESSION.npz to write"),
+    height: float = typer.Option(None, help="subject height, m (when the file lacks it)"),
+    mass: float = typer.Option(None, help="subject mass, kg (when the file lacks it)"),
+    marker_set: str = typer.Option(None, help="marker set name or YAML path (default: "
+                                              "best match)"),
+    up: str = typer.Option(None, help="the file's vertical axis, x/y/z (default: detected)"),
+) -> None:
+    """Import a C3D recording as a session with virtual wearables and lab truth."""
+    from services.sensors.lab import import_c3d as run
+
+    try:
+        session = run(file, out, height_m=height, mass_kg=mass, marker_set=marker_set, up=up)
+    except ValueError as e:
+        raise _fail(str(e)) from e
+    typer.echo(_imported(session, out))
+
+
+def import_opensim(
+    markers: Path = typer.Argument(..., help="OpenSim .trc marker file"),
+    grf: Path = typer.Argument(..., help="OpenSim .mot ground reaction forces"),
+    out: Path = typer.Option(..., help="SESSION.npz to write"),
+    height: float = typer.Option(None, help="subject height, m (OpenSim files carry none)"),
+    mass: float = typer.Option(None, help="subject mass, kg (OpenSim files carry none)"),
+    marker_set: str = typer.Option(None, help="marker set name or YAML path"),
+    up: str = typer.Option(None, help="the files' vertical axis (default: y, OpenSim's)"),
+) -> None:
+    """Import an OpenSim .trc + .mot pair as a session with virtual wearables."""
+    from services.sensors.lab import import_opensim as run
+
+    try:
+        session = run(markers, grf, out, height_m=height, mass_kg=mass, marker_set=marker_set,
+                      up=up)
+    except ValueError as e:
+        raise _fail(str(e)) from e
+    typer.echo(_imported(session, out))
+
+
+def eval_lab(
+    files: list[Path] = typer.Argument(None, help=".c3d files, .trc + .mot pairs, gaitmap "
+                                                  "folders (default: the synthetic control "
+                                                  "and all shared recordings)"),
+    out: Path = typer.Option(Path("docs/validation.md"), help="markdown report to write"),
+    as_json: bool = typer.Option(False, "--json", help="print the scores as JSON"),
+) -> None:
+    """Run the platform on real gait-lab recordings and score it against the lab."""
+    from services.analysis import validation_lab as vl
+    from services.settings import get_settings
+    from services.weights.manifest import model_version
+
+    try:
+        recs = vl.recordings_from_paths(files) if files else vl.default_recordings()
+    except (ValueError, FileNotFoundError) as e:
+        raise _fail(str(e)) from e
+    if not recs:
+        raise _fail(f"no recordings found under {vl.realdata_dir()}")
+    rows = vl.evaluate(recs)
+    md = vl.markdown(rows, model_version(get_settings().weights_dir))
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text(md)
+    if as_json:
+        typer.echo(json.dumps([{"recording": r.recording.name, "kind": r.recording.kind,
+                                "scores": r.scores, "error": r.error} for r in rows],
+                              indent=2, default=str))
+    else:
+        typer.echo(md)
+    typer.echo(f"wrote {out}", err=True)
+
+
+def register(app: typer.Typer) -> None:
+    """Add report, import c3d|opensim, export and eval lab to `app`."""
+    app.command("report")(report)
+    app.command("export")(export)
+    imp = _sub_app(app, "import", "Import gait-lab recordings as sessions.")
+    imp.command("c3d")(import_c3d)
+    imp.command("opensim")(import_opensim)
+    ev = _sub_app(app, "eval", "Score the networks on held-out data.")
+    ev.command("lab")(eval_lab)
