@@ -46,14 +46,22 @@ class ActorCritic(nn.Module):
     """
 
     def __init__(self, obs_dim: int, act_dim: int, hidden: tuple[int, ...] = (512, 256),
-                 init_log_std: float = -1.6, max_residual: float = 0.5) -> None:
+                 init_log_std: float = -1.6, max_residual: float = 0.5, map_dim: int = 0,
+                 map_features: int = 16) -> None:
         super().__init__()
         self.config = {"obs_dim": obs_dim, "act_dim": act_dim, "hidden": list(hidden),
-                       "init_log_std": init_log_std, "max_residual": max_residual}
+                       "init_log_std": init_log_std, "max_residual": max_residual,
+                       "map_dim": map_dim, "map_features": map_features}
         self.max_residual = max_residual
+        self.map_dim = map_dim
         self.norm = RunningNorm(obs_dim)
-        self.actor = mlp([obs_dim, *hidden, act_dim])
-        self.critic = mlp([obs_dim, *hidden, 1])
+        # The height map (the last map_dim entries) goes through a small encoder first, so
+        # the 625 samples cost the MLPs 16 inputs.
+        self.map_encoder = (nn.Sequential(nn.Linear(map_dim, map_features), nn.SiLU())
+                            if map_dim else None)
+        body = obs_dim - map_dim + (map_features if map_dim else 0)
+        self.actor = mlp([body, *hidden, act_dim])
+        self.critic = mlp([body, *hidden, 1])
         self.log_std = nn.Parameter(torch.full((act_dim,), init_log_std))
         with torch.no_grad():  # start at the zero residual: plain PD tracking of the estimate
             self.actor[-1].weight.mul_(0.01)
@@ -61,6 +69,8 @@ class ActorCritic(nn.Module):
 
     def distribution(self, obs: torch.Tensor) -> tuple[torch.distributions.Normal, torch.Tensor]:
         z = self.norm(obs)
+        if self.map_encoder is not None:
+            z = torch.cat([z[..., :-self.map_dim], self.map_encoder(z[..., -self.map_dim:])], -1)
         mean = self.actor(z)
         std = self.log_std.clamp(-5.0, 0.5).exp().expand_as(mean)
         return torch.distributions.Normal(mean, std), self.critic(z).squeeze(-1)

@@ -61,7 +61,7 @@ class DynamicsNet:
             raise ValueError(f"{path} is not a DynamicsNet checkpoint")
         c = ck["policy_config"]
         policy = ActorCritic(c["obs_dim"], c["act_dim"], tuple(c["hidden"]), c["init_log_std"],
-                             c["max_residual"])
+                             c["max_residual"], c.get("map_dim", 0), c.get("map_features", 16))
         policy.load_state_dict(ck["policy"])
         disc = Discriminator(tuple(ck["disc_config"]["hidden"]))
         disc.load_state_dict(ck["disc"])

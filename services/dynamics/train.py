@@ -25,6 +25,7 @@ from services.dynamics.env import TrackingConfig, amp_features, make_tracking_en
 from services.dynamics.policy import ActorCritic
 from services.dynamics.ppo import PPOConfig, Rollout, update
 from services.dynamics.reference import Reference
+from services.dynamics.terrain import MAP_DIM
 from services.weights.checkpoint import check_resumable, file_sha256, save_atomic
 
 # Settings a resumed run may change: budget and machine, not what is learned.
@@ -52,6 +53,9 @@ class DynamicsTrainConfig:
     disc_batch: int = 512
     disc_updates: int = 2
     episode_frames: int = 300
+    # PHC uses 0.0005; PD tracking of the noisy estimate here draws ~2 kW, where 0.0005 would
+    # outweigh the whole imitation reward, so the penalty is scaled to ~0.2 of it.
+    power_weight: float = 0.0001
     angle_noise: float = 0.02
     vel_noise: float = 0.05
     checkpoint_minutes: float = 3.0
@@ -107,13 +111,13 @@ def train(data: Path, out: Path, cfg: DynamicsTrainConfig, kinematics_weights: P
     refs = build_references(data, cfg.sequences, kinematics_weights)
     real = RealMotion(refs, np.random.default_rng(cfg.seed + 1))
     tcfg = TrackingConfig(episode_frames=cfg.episode_frames, angle_noise=cfg.angle_noise,
-                          vel_noise=cfg.vel_noise)
+                          vel_noise=cfg.vel_noise, power_weight=cfg.power_weight)
     factory = functools.partial(make_tracking_env, refs=refs, seed=cfg.seed, config=tcfg)
     venv = VecEnv(factory, cfg.envs, num_workers=cfg.workers)
     obs_dim, act_dim = venv.get_attr("obs_dim")[0], venv.get_attr("act_dim")[0]
 
     model = ActorCritic(obs_dim, act_dim, tuple(cfg.hidden), cfg.init_log_std,
-                        cfg.max_residual)
+                        cfg.max_residual, map_dim=MAP_DIM)
     disc = Discriminator()
     opt = torch.optim.Adam(model.parameters(), lr=cfg.lr)
     dopt = torch.optim.Adam(disc.parameters(), lr=cfg.disc_lr)
