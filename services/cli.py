@@ -126,7 +126,7 @@ def train_dynamics(
     out: Path = typer.Option(Path("services/weights/dynamics.pt"), help="weights to write"),
     minutes: float = typer.Option(120.0, help="wall-clock budget of this run"),
     sequences: int = typer.Option(64, help="training sessions used"),
-    envs: int = typer.Option(32, help="parallel environments"),
+    envs: int = typer.Option(64, help="parallel environments"),
     workers: int = typer.Option(2, help="environment processes"),
     horizon: int = typer.Option(32, help="PPO rollout length"),
     max_iterations: int = typer.Option(0, help="stop after this many PPO iterations (0: none)"),

@@ -38,19 +38,22 @@ class DynamicsTrainConfig:
     """Hyper-parameters; defaults are the shipped policy's."""
 
     sequences: int = 64
-    envs: int = 32
+    envs: int = 64
     workers: int = 2
     horizon: int = 32
     minutes: float = 120.0
     seed: int = 0
     hidden: tuple[int, ...] = (512, 256)
     lr: float = 1e-4
+    ppo_epochs: int = 5
+    minibatches: int = 4
     max_residual: float = 0.5
     init_log_std: float = -1.6
     task_weight: float = 0.5
     amp_weight: float = 0.5
     disc_lr: float = 1e-4
-    disc_batch: int = 512
+    disc_hidden: tuple[int, ...] = (256, 128)
+    disc_batch: int = 256
     disc_updates: int = 2
     episode_frames: int = 300
     # PHC uses 0.0005; PD tracking of the noisy estimate here draws ~2 kW, where 0.0005 would
@@ -118,10 +121,10 @@ def train(data: Path, out: Path, cfg: DynamicsTrainConfig, kinematics_weights: P
 
     model = ActorCritic(obs_dim, act_dim, tuple(cfg.hidden), cfg.init_log_std,
                         cfg.max_residual, map_dim=MAP_DIM)
-    disc = Discriminator()
+    disc = Discriminator(tuple(cfg.disc_hidden))
     opt = torch.optim.Adam(model.parameters(), lr=cfg.lr)
     dopt = torch.optim.Adam(disc.parameters(), lr=cfg.disc_lr)
-    ppo = PPOConfig(lr=cfg.lr)
+    ppo = PPOConfig(lr=cfg.lr, epochs=cfg.ppo_epochs, minibatches=cfg.minibatches)
     it, samples, elapsed = 0, 0, 0.0
     ckpt = out.with_suffix(".ckpt")
     log_path = out.with_suffix(".log.csv")
