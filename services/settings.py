@@ -11,7 +11,13 @@ ROOT = Path(__file__).resolve().parent.parent
 
 
 class Settings(BaseSettings):
-    """Runtime configuration (environment variables with the GRIP_ prefix)."""
+    """Runtime configuration (environment variables with the GRIP_ prefix).
+
+    The platform runs embedded (the defaults: SQLite under var/, a Redis server started by the
+    app on a unix socket, blobs under var/blobs) or in production (GRIP_DATABASE_URL
+    postgresql+psycopg://…, GRIP_BROKER_URL redis://…, GRIP_BLOB_URL s3://bucket/prefix);
+    the code path is the same.
+    """
 
     model_config = SettingsConfigDict(env_prefix="GRIP_", extra="ignore")
 
@@ -19,6 +25,55 @@ class Settings(BaseSettings):
     weights_dir: Path = ROOT / "services" / "weights"
     torch_threads: int = 0  # 0: torch's default
     fps: float = 60.0
+    realdata_dir: Path = ROOT.parent / "shared" / "realdata"  # real gait-lab recordings
+
+    # platform: storage and messaging ("" = the embedded default under var_dir)
+    database_url: str = ""
+    broker_url: str = ""
+    result_backend: str = ""  # Celery results are not needed (runs live in the database)
+    blob_url: str = ""  # file:///abs/dir or s3://bucket[/prefix]
+    s3_endpoint_url: str = ""  # MinIO or another S3-compatible store; AWS_* for credentials
+    queue: str = "grip.runs"
+    maintenance_queue: str = "grip.maintenance"
+
+    # API
+    host: str = "127.0.0.1"
+    port: int = 8000
+    api_url: str = ""  # what `grip demo` talks to; default http://127.0.0.1:<port>
+    api_key: str = ""  # `grip demo` / `grip bench api` credentials
+    max_upload_mb: float = 200.0
+    token_ttl_h: float = 12.0  # password sign-in tokens
+    sse_poll_s: float = 0.25
+    auth_cache_s: float = 5.0  # verified keys are trusted this long per API process (0: off)
+
+    # workers
+    run_budget_base_s: float = 300.0  # per-run time limit: base + per_session_s × duration
+    run_budget_per_session_s: float = 3.0
+    run_queue_allowance_s: float = 3600.0  # deadline = queued + allowance + budget
+    heartbeat_s: float = 2.0
+    heartbeat_timeout_s: float = 20.0  # a running run silent this long lost its worker
+    max_attempts: int = 3
+    task_retries: int = 4  # transient errors (database, broker, blob store unreachable)
+    retry_backoff_s: float = 2.0
+    watchdog_interval_s: float = 30.0
+    visibility_timeout_s: float = 7200.0
+
+    def resolved_var_dir(self) -> Path:
+        return self.var_dir.resolve()
+
+    def resolved_database_url(self) -> str:
+        return self.database_url or f"sqlite:///{self.resolved_var_dir() / 'grip.db'}"
+
+    def resolved_blob_url(self) -> str:
+        return self.blob_url or (self.resolved_var_dir() / "blobs").as_uri()
+
+    def resolved_api_url(self) -> str:
+        return (self.api_url or f"http://127.0.0.1:{self.port}").rstrip("/")
+
+    @property
+    def embedded_broker(self) -> bool:
+        """True when no broker is configured: the app runs its own (workers.embedded_broker)."""
+        return not self.broker_url
 
 
 @lru_cache(maxsize=1)

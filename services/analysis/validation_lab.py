@@ -49,10 +49,11 @@ GAIT_KEYS = {"speed_mps": "speed_err_pct", "cadence_spm": "cadence_err_pct",
 
 
 def realdata_dir() -> Path:
-    """The shared real recordings (../shared/realdata beside the repository)."""
-    from services.settings import ROOT
+    """The shared real recordings: GRIP_REALDATA_DIR (default ../shared/realdata beside the
+    repository)."""
+    from services.settings import get_settings
 
-    return ROOT.parent / "shared" / "realdata"
+    return get_settings().realdata_dir
 
 
 @dataclass(frozen=True)

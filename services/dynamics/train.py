@@ -83,6 +83,14 @@ def build_references(data: Path, limit: int, kinematics_weights: Path) -> list[R
     return refs
 
 
+def _subset_env(index: int, refs: list[Reference], envs: int, seed: int,
+                config: TrackingConfig):
+    """Environment `index` tracks every envs-th reference from `index` on, so each holds
+    MuJoCo models for only its own few subjects (a model per subject per env adds up)."""
+    subset = refs[index % envs::envs] or [refs[index % len(refs)]]
+    return make_tracking_env(index, subset, seed=seed, config=config)
+
+
 class RealMotion:
     """Windows of reference (truth) motion: the discriminator's positive samples."""
 
@@ -115,7 +123,8 @@ def train(data: Path, out: Path, cfg: DynamicsTrainConfig, kinematics_weights: P
     real = RealMotion(refs, np.random.default_rng(cfg.seed + 1))
     tcfg = TrackingConfig(episode_frames=cfg.episode_frames, angle_noise=cfg.angle_noise,
                           vel_noise=cfg.vel_noise, power_weight=cfg.power_weight)
-    factory = functools.partial(make_tracking_env, refs=refs, seed=cfg.seed, config=tcfg)
+    factory = functools.partial(_subset_env, refs=refs, envs=cfg.envs, seed=cfg.seed,
+                                config=tcfg)
     venv = VecEnv(factory, cfg.envs, num_workers=cfg.workers)
     obs_dim, act_dim = venv.get_attr("obs_dim")[0], venv.get_attr("act_dim")[0]
 
