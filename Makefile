@@ -16,8 +16,7 @@ test: $(STAMP)
 	$(PY) -m pytest -q tests
 
 run: $(STAMP)
-	$(GRIP) synth --out var/example --sequences 1 --seconds 10 --seed 7
-	$(GRIP) validate var/example/seq_00000.npz
+	$(GRIP) serve --with-worker
 
 lint: $(STAMP)
 	$(VENV)/bin/ruff check .

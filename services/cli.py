@@ -224,8 +224,10 @@ def bench_kinematics(weights: Path = typer.Option(None)) -> None:
 
 def _register_extensions() -> None:
     from services.cli_analysis import register as register_analysis
+    from services.cli_platform import register as register_platform
 
     register_analysis(app)
+    register_platform(app)
 
 
 _register_extensions()

@@ -122,6 +122,15 @@ def _report(on_progress: Progress | None, name: str, index: int, count: int,
         on_progress(name, (index + fraction) / count)
 
 
+def load_models() -> None:
+    """Load every stage's shipped weights now (a worker does this once per process)."""
+    from services.dynamics.rollout import shipped_dynamics
+    from services.kinematics.infer import shipped_model
+
+    shipped_model()
+    shipped_dynamics()
+
+
 def stage_names() -> list[str]:
     return [name for name, _ in STAGES]
 

@@ -194,7 +194,7 @@ class HumanoidEnv:
         if rsi:
             if ref is None:
                 raise ValueError("reset needs a reference or an explicit qpos")
-            if float(ref.fps) != float(self.control_hz):
+            if abs(float(ref.fps) - self.control_hz) > 1e-6 * self.control_hz:
                 raise ValueError(f"reference {ref.name!r} runs at {ref.fps} Hz; the env's "
                                  f"control rate is {self.control_hz} Hz")
             if ref.height_m != self.height_m or ref.mass_kg != self.mass_kg:

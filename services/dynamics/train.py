@@ -62,7 +62,9 @@ class DynamicsTrainConfig:
     angle_noise: float = 0.02
     vel_noise: float = 0.05
     checkpoint_minutes: float = 3.0
-    update_threads: int = 2  # torch threads for the updates (collection runs on one)
+    # torch threads for the updates: 1, because OpenMP spin-waits collapse (10x) whenever
+    # anything else wants the cores; collection runs on one thread too
+    update_threads: int = 1
     max_iterations: int = 0  # 0: until the time budget is spent
 
 

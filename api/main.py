@@ -1,0 +1,30 @@
+"""The FastAPI application `api.main:app`: /api/v1, /docs, /healthz, /readyz, /metrics."""
+
+from __future__ import annotations
+
+from fastapi import FastAPI
+
+from api import errors, observability
+from api.routers import auth, health, runs, sessions, subjects
+from api.schemas import API
+
+
+def create_app() -> FastAPI:
+    app = FastAPI(
+        title="GRIP platform API",
+        version="1",
+        summary="Physics-based full-body motion capture from two wrist IMUs and two insoles.",
+        description="Authenticate with `Authorization: Bearer <API key>` (from `grip admin "
+                    "create-key`, or `POST /api/v1/auth/token` with email and password). "
+                    "Every id belongs to one organization; others answer 404. Problems with a "
+                    "request come back as 422 with `problems: [{field, problem}]`.",
+    )
+    errors.install(app)
+    observability.install(app)
+    app.include_router(health.router)
+    for router in (auth.router, subjects.router, sessions.router, runs.router):
+        app.include_router(router, prefix=API)
+    return app
+
+
+app = create_app()

@@ -1,0 +1,90 @@
+"""Prometheus metrics: request counts and latencies by route, runs by status."""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Iterator
+
+from fastapi import FastAPI, Response
+from prometheus_client import (
+    CONTENT_TYPE_LATEST,
+    CollectorRegistry,
+    Counter,
+    Histogram,
+    generate_latest,
+)
+from prometheus_client.core import GaugeMetricFamily
+from prometheus_client.registry import Collector
+from sqlalchemy import func, select
+from starlette.types import ASGIApp, Message, Receive, Scope, Send
+
+from api.schemas import API
+from services.store.db import reading
+from services.store.models import Run, RunStatus
+
+REGISTRY = CollectorRegistry()
+REQUESTS = Counter("grip_http_requests_total", "HTTP requests", ["method", "route", "status"],
+                   registry=REGISTRY)
+LATENCY = Histogram("grip_http_request_seconds", "HTTP request latency", ["method", "route"],
+                    buckets=(0.005, 0.01, 0.025, 0.05, 0.1, 0.25, 0.5, 1, 2.5, 5, 10),
+                    registry=REGISTRY)
+UPLOAD_BYTES = Counter("grip_upload_bytes_total", "bytes of accepted uploads",
+                       registry=REGISTRY)
+
+
+class RunCollector(Collector):
+    """Runs per status, read from the database at scrape time (all workers' view)."""
+
+    def collect(self) -> Iterator[GaugeMetricFamily]:
+        g = GaugeMetricFamily("grip_runs", "runs by status", labels=["status"])
+        try:
+            with reading() as db:
+                counts = dict(db.execute(select(Run.status, func.count()).group_by(Run.status))
+                              .tuples().all())
+        except Exception:  # the database being down is /readyz's business
+            return
+        for s in RunStatus:
+            g.add_metric([s.value], counts.get(s.value, 0))
+        yield g
+
+
+REGISTRY.register(RunCollector())
+
+
+class MeasureRequests:
+    """ASGI middleware: count and time each request by method, route template and status."""
+
+    def __init__(self, app: ASGIApp) -> None:
+        self.app = app
+
+    async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
+        if scope["type"] != "http":
+            await self.app(scope, receive, send)
+            return
+        start = time.perf_counter()
+        status = "500"
+
+        async def sending(message: Message) -> None:
+            nonlocal status
+            if message["type"] == "http.response.start":
+                status = str(message["status"])
+            await send(message)
+
+        try:
+            await self.app(scope, receive, sending)
+        finally:
+            name = getattr(scope.get("route"), "path", None)
+            if name is None:
+                name = "unmatched"
+            elif scope["path"].startswith(API + "/"):
+                name = API + name  # routes of included routers know their path unprefixed
+            LATENCY.labels(scope["method"], name).observe(time.perf_counter() - start)
+            REQUESTS.labels(scope["method"], name, status).inc()
+
+
+def install(app: FastAPI) -> None:
+    app.add_middleware(MeasureRequests)
+
+    @app.get("/metrics", include_in_schema=False)
+    def metrics() -> Response:
+        return Response(generate_latest(REGISTRY), media_type=CONTENT_TYPE_LATEST)

@@ -1,0 +1,94 @@
+"""Sign-in, API keys and users of the caller's organization."""
+
+from __future__ import annotations
+
+from datetime import timedelta
+
+from fastapi import APIRouter, HTTPException, status
+from sqlalchemy import select
+
+from api.deps import KEY_CACHE, Admin, Caller
+from api.schemas import KeyIn, KeyOut, NewKeyOut, TokenIn, UserIn, UserOut
+from services.settings import get_settings
+from services.store import accounts
+from services.store.db import reading, transaction
+from services.store.models import ApiKey, KeyKind, User
+
+router = APIRouter(tags=["auth"])
+
+
+@router.post("/auth/token", response_model=NewKeyOut)
+def sign_in(body: TokenIn) -> NewKeyOut:
+    """Exchange email and password for a bearer token (expires after GRIP_TOKEN_TTL_H)."""
+    with transaction() as db:
+        got = accounts.sign_in(db, body.email, body.password,
+                               timedelta(hours=get_settings().token_ttl_h))
+        if got is None:
+            raise HTTPException(status.HTTP_401_UNAUTHORIZED, "wrong email or password")
+        key, row = got
+        return NewKeyOut(key=key, **KeyOut.model_validate(row, from_attributes=True)
+                         .model_dump())
+
+
+@router.get("/me", response_model=UserOut)
+def me(who: Caller) -> UserOut:
+    with reading() as db:
+        return UserOut.model_validate(db.get(User, who.user_id), from_attributes=True)
+
+
+@router.get("/keys", response_model=list[KeyOut])
+def list_keys(who: Caller) -> list[KeyOut]:
+    """API keys of the organization (admins) or the caller's own (clinicians)."""
+    q = select(ApiKey).where(ApiKey.organization_id == who.organization_id,
+                             ApiKey.kind == KeyKind.api_key.value).order_by(ApiKey.id)
+    if not who.is_admin:
+        q = q.where(ApiKey.user_id == who.user_id)
+    with reading() as db:
+        return [KeyOut.model_validate(k, from_attributes=True) for k in db.scalars(q)]
+
+
+@router.post("/keys", response_model=NewKeyOut, status_code=201)
+def create_key(who: Caller, body: KeyIn) -> NewKeyOut:
+    """A new API key for the caller; the secret is in the answer only."""
+    with transaction() as db:
+        key, row = accounts.issue_key(db, db.get(User, who.user_id), name=body.name)
+        return NewKeyOut(key=key, **KeyOut.model_validate(row, from_attributes=True)
+                         .model_dump())
+
+
+@router.delete("/keys/{key_id}", response_model=KeyOut)
+def revoke_key(who: Caller, key_id: int) -> KeyOut:
+    """Revoke a key: one's own, or any of the organization's for an admin."""
+    with transaction() as db:
+        row = db.get(ApiKey, key_id)
+        if row is None or row.organization_id != who.organization_id or (
+                not who.is_admin and row.user_id != who.user_id):
+            raise HTTPException(status.HTTP_404_NOT_FOUND, f"no key {key_id}")
+        accounts.revoke_key(db, who.organization_id, key_id)
+        out = KeyOut.model_validate(row, from_attributes=True)
+    KEY_CACHE.forget(key_id=key_id)
+    return out
+
+
+@router.get("/users", response_model=list[UserOut])
+def list_users(who: Admin) -> list[UserOut]:
+    with reading() as db:
+        rows = db.scalars(select(User).where(User.organization_id == who.organization_id)
+                          .order_by(User.id))
+        return [UserOut.model_validate(u, from_attributes=True) for u in rows]
+
+
+@router.post("/users", response_model=UserOut, status_code=201)
+def create_user(who: Admin, body: UserIn) -> UserOut:
+    """Add a user to the organization (with a password to sign in with, optionally)."""
+    with transaction() as db:
+        if db.scalar(select(User.id).where(User.email == body.email.strip().lower())):
+            raise HTTPException(status.HTTP_409_CONFLICT, f"{body.email} already has an account")
+        org = db.get(accounts.Organization, who.organization_id)
+        try:
+            user = accounts.get_or_create_user(db, body.email, org.name, body.role)
+            if body.password:
+                accounts.set_password(db, user, body.password)
+        except ValueError as e:
+            raise HTTPException(status.HTTP_422_UNPROCESSABLE_CONTENT, str(e)) from e
+        return UserOut.model_validate(user, from_attributes=True)

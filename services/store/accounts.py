@@ -1,0 +1,116 @@
+"""Organizations, users and their bearer credentials."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from datetime import datetime, timedelta
+
+from sqlalchemy import select
+from sqlalchemy.orm import Session
+
+from services.store.credentials import hash_key, hash_password, new_key, verify_password
+from services.store.models import ApiKey, KeyKind, Organization, Role, User, utcnow
+
+DEFAULT_ORG = "default"
+
+
+@dataclass(frozen=True)
+class Principal:
+    """Who a request acts as."""
+
+    user_id: int
+    organization_id: int
+    role: str
+    key_id: int
+    expires_at: datetime | None = None
+
+    @property
+    def is_admin(self) -> bool:
+        return self.role == Role.admin.value
+
+
+def get_or_create_org(db: Session, name: str) -> Organization:
+    name = name.strip()
+    if not name:
+        raise ValueError("organization name must not be empty")
+    org = db.scalar(select(Organization).where(Organization.name == name))
+    if org is None:
+        org = Organization(name=name)
+        db.add(org)
+        db.flush()
+    return org
+
+
+def get_or_create_user(db: Session, email: str, org_name: str = DEFAULT_ORG,
+                       role: str = Role.admin.value) -> User:
+    """The user with `email` (created in `org_name` with `role` when new). An existing user
+    in another organization is an error: emails are unique across the platform."""
+    email = email.strip().lower()
+    if "@" not in email or len(email) > 254:
+        raise ValueError(f"{email!r} is not an email address")
+    if role not in {r.value for r in Role}:
+        raise ValueError(f"role {role!r}: use one of {', '.join(r.value for r in Role)}")
+    org = get_or_create_org(db, org_name)
+    user = db.scalar(select(User).where(User.email == email))
+    if user is None:
+        user = User(organization_id=org.id, email=email, role=role)
+        db.add(user)
+        db.flush()
+    elif user.organization_id != org.id:
+        raise ValueError(f"{email} already belongs to another organization")
+    return user
+
+
+def set_password(db: Session, user: User, password: str) -> None:
+    user.password_hash = hash_password(password)
+
+
+def issue_key(db: Session, user: User, name: str = "", kind: KeyKind = KeyKind.api_key,
+              ttl: timedelta | None = None) -> tuple[str, ApiKey]:
+    """A new bearer credential for `user`: (the key, shown once; its row)."""
+    key, prefix, digest = new_key()
+    row = ApiKey(organization_id=user.organization_id, user_id=user.id, name=name,
+                 kind=kind.value, prefix=prefix, key_hash=digest,
+                 expires_at=utcnow() + ttl if ttl else None)
+    db.add(row)
+    db.flush()
+    return key, row
+
+
+def authenticate(db: Session, key: str, now: datetime | None = None) -> Principal | None:
+    """The principal a bearer key stands for, or None (unknown, revoked or expired)."""
+    now = now or utcnow()
+    row = db.execute(
+        select(ApiKey.id, ApiKey.user_id, ApiKey.organization_id, ApiKey.revoked_at,
+               ApiKey.expires_at, User.role)
+        .join(User, User.id == ApiKey.user_id)
+        .where(ApiKey.key_hash == hash_key(key))
+    ).first()
+    if row is None or row.revoked_at is not None or (row.expires_at and row.expires_at <= now):
+        return None
+    return Principal(user_id=row.user_id, organization_id=row.organization_id, role=row.role,
+                     key_id=row.id, expires_at=row.expires_at)
+
+
+def sign_in(db: Session, email: str, password: str, ttl: timedelta) -> tuple[str, ApiKey] | None:
+    """A token for a correct email and password, else None."""
+    user = db.scalar(select(User).where(User.email == email.strip().lower()))
+    if not verify_password(user.password_hash if user else None, password) or user is None:
+        return None
+    return issue_key(db, user, name="sign-in", kind=KeyKind.token, ttl=ttl)
+
+
+def revoke_key(db: Session, organization_id: int, key_id: int) -> ApiKey | None:
+    row = db.get(ApiKey, key_id)
+    if row is None or row.organization_id != organization_id:
+        return None
+    if row.revoked_at is None:
+        row.revoked_at = utcnow()
+    return row
+
+
+def active_key_count(db: Session) -> int:
+    from sqlalchemy import func
+
+    return int(db.scalar(select(func.count()).select_from(ApiKey).where(
+        ApiKey.revoked_at.is_(None), ApiKey.kind == KeyKind.api_key.value)) or 0)

@@ -1,0 +1,94 @@
+"""Per-frame results of a run, stored as chunks of float32 arrays (RunFrames rows)."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from sqlalchemy import delete, select
+from sqlalchemy.orm import Session
+
+from services.store.models import RunFrames
+
+FIELDS = ("root_pos", "joint_quat", "joint_pos", "torque", "grf", "contact", "source")
+CHUNK_FRAMES = 300  # 5 s at 60 Hz
+
+
+def frame_arrays(arrays: dict[str, Any]) -> tuple[dict[str, np.ndarray], int]:
+    """The per-frame fields among a pipeline's result arrays, as float32, and the frame count.
+
+    Every present field must have the same first dimension; unknown names are left out.
+    """
+    out: dict[str, np.ndarray] = {}
+    frames: int | None = None
+    for name in FIELDS:
+        if name not in arrays:
+            continue
+        try:
+            arr = np.asarray(arrays[name], dtype=np.float32)
+        except (TypeError, ValueError) as e:
+            raise ValueError(f"result array {name!r} is not numeric ({e})") from None
+        if arr.ndim == 0:
+            raise ValueError(f"result array {name!r} is a scalar; expected one row per frame")
+        if frames is None:
+            frames = arr.shape[0]
+        elif arr.shape[0] != frames:
+            raise ValueError(f"result array {name!r} has {arr.shape[0]} frames; "
+                             f"the others have {frames}")
+        out[name] = np.ascontiguousarray(arr)
+    if frames is None:
+        raise ValueError("the result has none of the per-frame arrays " + ", ".join(FIELDS))
+    return out, frames
+
+
+def layout(arrays: dict[str, np.ndarray]) -> dict[str, list[int]]:
+    """Trailing shape of each stored field (what decoding needs)."""
+    return {name: list(arr.shape[1:]) for name, arr in arrays.items()}
+
+
+def replace_frames(db: Session, run_id: int, arrays: dict[str, np.ndarray],
+                   chunk: int = CHUNK_FRAMES) -> int:
+    """Store `arrays` as the run's frames, replacing any earlier ones; returns chunk count.
+
+    Deleting first (in the caller's transaction) makes a re-delivered run idempotent, and the
+    (run, chunk) unique constraint guarantees no frame is ever stored twice.
+    """
+    if chunk < 1:
+        raise ValueError(f"chunk={chunk} must be positive")
+    frames = next(iter(arrays.values())).shape[0] if arrays else 0
+    db.execute(delete(RunFrames).where(RunFrames.run_id == run_id))
+    rows = []
+    for index, start in enumerate(range(0, frames, chunk)):
+        stop = min(start + chunk, frames)
+        rows.append(RunFrames(run_id=run_id, chunk_index=index, start_frame=start,
+                              num_frames=stop - start,
+                              **{n: a[start:stop].tobytes() for n, a in arrays.items()}))
+    db.add_all(rows)
+    db.flush()
+    return len(rows)
+
+
+def read_frames(db: Session, run_id: int, field_layout: dict[str, list[int]], start: int,
+                stop: int) -> dict[str, np.ndarray]:
+    """Frames [start, stop) of a run, by field (float32, frames × trailing shape)."""
+    if start < 0 or stop < start:
+        raise ValueError(f"frame range [{start}, {stop}) is empty or negative")
+    chunks = db.scalars(
+        select(RunFrames).where(RunFrames.run_id == run_id,
+                                RunFrames.start_frame < stop,
+                                RunFrames.start_frame + RunFrames.num_frames > start)
+        .order_by(RunFrames.chunk_index)
+    ).all()
+    out: dict[str, np.ndarray] = {}
+    for name, trailing in field_layout.items():
+        pieces = []
+        for c in chunks:
+            data = getattr(c, name)
+            if data is None:
+                continue
+            arr = np.frombuffer(data, dtype=np.float32).reshape(c.num_frames, *trailing)
+            lo, hi = max(start, c.start_frame), min(stop, c.start_frame + c.num_frames)
+            pieces.append(arr[lo - c.start_frame:hi - c.start_frame])
+        out[name] = (np.concatenate(pieces) if pieces
+                     else np.zeros((0, *trailing), dtype=np.float32))
+    return out

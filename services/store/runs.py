@@ -1,0 +1,267 @@
+"""The run lifecycle, shared by the API (create, cancel) and the workers (claim, heartbeat,
+complete, fail) and the watchdog (sweep). Every worker write is guarded by the run's attempt
+number, so a worker that lost its run (cancelled, or taken over after it went silent) can
+never overwrite what the current owner or the user decided."""
+
+from __future__ import annotations
+
+import os
+import socket
+import uuid
+from dataclasses import dataclass, field
+from datetime import datetime, timedelta
+from typing import Any
+
+from sqlalchemy import select, update
+from sqlalchemy.orm import Session
+
+from services.store.models import (
+    Artifact,
+    Run,
+    RunMetrics,
+    RunStatus,
+    SessionRecord,
+    utcnow,
+)
+
+ACTIVE = (RunStatus.queued.value, RunStatus.running.value)
+MAX_ERROR_CHARS = 4000
+
+
+def worker_identity() -> str:
+    """This process as a worker: 'host:pid'."""
+    return f"{socket.gethostname()}:{os.getpid()}"
+
+
+def _pid_alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
+
+
+def owner_gone(worker_host: str | None) -> bool:
+    """True when `worker_host` names a process on this machine that no longer exists."""
+    if not worker_host or ":" not in worker_host:
+        return False
+    host, _, pid = worker_host.rpartition(":")
+    return host == socket.gethostname() and pid.isdigit() and not _pid_alive(int(pid))
+
+
+def budget_s(duration_s: float, base_s: float, per_session_s: float) -> float:
+    """Time allowed for processing a session of `duration_s` seconds."""
+    return base_s + per_session_s * max(0.0, duration_s)
+
+
+def new_run(db: Session, session: SessionRecord, model_version: str, *, budget: float,
+            queue_allowance_s: float) -> Run:
+    """A queued run of `session` (flushed, so it has an id)."""
+    now = utcnow()
+    run = Run(organization_id=session.organization_id, session_id=session.id,
+              model_version=model_version, status=RunStatus.queued.value, progress=0.0,
+              timings={}, attempt=0, task_id=uuid.uuid4().hex, budget_s=budget,
+              frame_layout={}, created_at=now,
+              deadline_at=now + timedelta(seconds=queue_allowance_s + budget))
+    db.add(run)
+    db.flush()
+    return run
+
+
+@dataclass(frozen=True)
+class Claim:
+    """A worker's hold on a run: its attempt number guards every later write."""
+
+    run_id: int
+    attempt: int
+    organization_id: int
+    blob_key: str
+    format: str
+    budget_s: float
+
+
+@dataclass(frozen=True)
+class Busy:
+    """The run is being processed by a live worker."""
+
+    worker_host: str | None
+    silent_s: float
+
+
+def claim(db: Session, run_id: int, worker: str, heartbeat_timeout_s: float,
+          max_attempts: int = 3, now: datetime | None = None) -> Claim | Busy | None:
+    """Take a run for processing. None: nothing to do (gone, already finished or cancelled,
+    or failed here because its worker was lost on `max_attempts` attempts: a session that
+    kills workers must not loop forever); Busy: a live worker has it. A running run is taken
+    over when its worker was this process, is a dead process on this machine, or has been
+    silent past `heartbeat_timeout_s`."""
+    now = now or utcnow()
+    run = db.get(Run, run_id, with_for_update=True)
+    if run is None or RunStatus(run.status).terminal:
+        return None
+    if run.status == RunStatus.running.value:
+        silent = (now - (run.heartbeat_at or run.started_at or now)).total_seconds()
+        if not (run.worker_host == worker or owner_gone(run.worker_host)
+                or silent > heartbeat_timeout_s):
+            return Busy(run.worker_host, silent)
+        if run.worker_host != worker and run.attempt >= max_attempts:
+            run.status, run.finished_at = RunStatus.failed.value, now
+            run.error = (f"its worker process was lost {_where(run)} on each of "
+                         f"{run.attempt} attempts (last: {run.worker_host}); the session may "
+                         "need more memory or time than a worker has")
+            return None
+    run.status = RunStatus.running.value
+    run.attempt += 1
+    run.worker_host = worker
+    run.started_at = run.started_at or now
+    run.heartbeat_at = now
+    run.stage, run.progress, run.error = None, 0.0, None
+    session = db.get(SessionRecord, run.session_id)
+    assert session is not None  # the foreign key cascades
+    return Claim(run.id, run.attempt, run.organization_id, session.blob_key, session.format,
+                 run.budget_s)
+
+
+def _owned(run_id: int, attempt: int) -> Any:
+    return (Run.id == run_id, Run.attempt == attempt, Run.status == RunStatus.running.value)
+
+
+def heartbeat(db: Session, claim: Claim, stage: str | None = None,
+              progress: float | None = None, timings: dict[str, float] | None = None,
+              now: datetime | None = None) -> bool:
+    """Record liveness (and stage/progress); False when the worker no longer owns the run."""
+    values: dict[str, Any] = {"heartbeat_at": now or utcnow()}
+    if stage is not None:
+        values["stage"] = stage
+    if progress is not None:
+        values["progress"] = min(1.0, max(0.0, float(progress)))
+    if timings is not None:
+        values["timings"] = timings
+    result = db.execute(update(Run).where(*_owned(claim.run_id, claim.attempt)).values(**values))
+    return result.rowcount == 1
+
+
+def still_owned(db: Session, claim: Claim) -> bool:
+    return db.scalar(select(Run.id).where(*_owned(claim.run_id, claim.attempt))) is not None
+
+
+@dataclass
+class Outcome:
+    """What a successful run leaves: stored by `complete` in one transaction."""
+
+    model_version: str
+    fps: float | None
+    num_frames: int
+    frame_layout: dict[str, list[int]]
+    timings: dict[str, float]
+    metrics: dict[str, Any]
+    artifacts: list[dict[str, Any]] = field(default_factory=list)  # Artifact column values
+
+
+def complete(db: Session, claim: Claim, outcome: Outcome, write_frames: Any) -> bool:
+    """Mark the run succeeded and store its frames (via `write_frames(db)`), metrics and
+    artifacts, replacing anything an earlier attempt left. False (and nothing written) when the
+    worker no longer owns the run; the caller's transaction must then be rolled back."""
+    now = utcnow()
+    result = db.execute(update(Run).where(*_owned(claim.run_id, claim.attempt)).values(
+        status=RunStatus.succeeded.value, progress=1.0, stage=None, finished_at=now,
+        heartbeat_at=now, model_version=outcome.model_version, fps=outcome.fps,
+        num_frames=outcome.num_frames, frame_layout=outcome.frame_layout,
+        timings=outcome.timings, error=None))
+    if result.rowcount != 1:
+        return False
+    write_frames(db)
+    metrics = db.get(RunMetrics, claim.run_id)
+    if metrics is None:
+        db.add(RunMetrics(run_id=claim.run_id, metrics=outcome.metrics))
+    else:
+        metrics.metrics, metrics.created_at = outcome.metrics, now
+    existing = {a.name: a for a in db.scalars(select(Artifact).where(
+        Artifact.run_id == claim.run_id))}
+    for values in outcome.artifacts:
+        row = existing.get(values["name"])
+        if row is None:
+            db.add(Artifact(run_id=claim.run_id, **values))
+        else:
+            for k, v in values.items():
+                setattr(row, k, v)
+    db.flush()
+    return True
+
+
+def fail(db: Session, claim: Claim, error: str, timings: dict[str, float] | None = None
+         ) -> bool:
+    """Mark the run failed with a reason a user can read; False when no longer owned."""
+    values: dict[str, Any] = {"status": RunStatus.failed.value, "finished_at": utcnow(),
+                              "error": error[:MAX_ERROR_CHARS]}
+    if timings is not None:
+        values["timings"] = timings
+    result = db.execute(update(Run).where(*_owned(claim.run_id, claim.attempt)).values(**values))
+    return result.rowcount == 1
+
+
+def release(db: Session, claim: Claim, reason: str) -> bool:
+    """Put the run back in the queue (a transient error; the task will be retried)."""
+    result = db.execute(update(Run).where(*_owned(claim.run_id, claim.attempt)).values(
+        status=RunStatus.queued.value, worker_host=None, error=reason[:MAX_ERROR_CHARS]))
+    return result.rowcount == 1
+
+
+def cancel(db: Session, run: Run) -> bool:
+    """Cancel a queued or running run; False when it has already finished."""
+    result = db.execute(update(Run).where(Run.id == run.id, Run.status.in_(ACTIVE)).values(
+        status=RunStatus.cancelled.value, finished_at=utcnow(),
+        error="cancelled by the user"))
+    db.expire(run)
+    return result.rowcount == 1
+
+
+@dataclass
+class Sweep:
+    """What the watchdog did: runs to send to the queue again, and runs it failed."""
+
+    requeue: list[tuple[int, str]] = field(default_factory=list)  # (run id, task id)
+    failed: list[int] = field(default_factory=list)
+
+
+def _where(run: Run) -> str:
+    if run.stage:
+        return f"in stage {run.stage} at {100 * run.progress:.0f}%"
+    return "before it started" if run.status == RunStatus.queued.value else "while starting"
+
+
+def sweep(db: Session, *, heartbeat_timeout_s: float, max_attempts: int,
+          now: datetime | None = None) -> Sweep:
+    """Fail runs past their deadline, and requeue running runs whose worker went silent
+    (failing them instead once they have used `max_attempts`)."""
+    now = now or utcnow()
+    out = Sweep()
+    overdue = db.scalars(select(Run).where(Run.status.in_(ACTIVE), Run.deadline_at < now)
+                         .with_for_update()).all()
+    for run in overdue:
+        waited = (now - run.created_at).total_seconds()
+        run.error = (f"did not finish by its deadline ({waited / 60:.0f} min after it was "
+                     f"queued; processing is allowed {run.budget_s / 60:.0f} min): stopped "
+                     f"{_where(run)}. The workers may be down or overloaded; re-process the "
+                     "session to try again.")
+        run.status, run.finished_at = RunStatus.failed.value, now
+        out.failed.append(run.id)
+    silent_since = now - timedelta(seconds=heartbeat_timeout_s)
+    lost = db.scalars(select(Run).where(Run.status == RunStatus.running.value,
+                                        Run.heartbeat_at < silent_since)
+                      .with_for_update()).all()
+    for run in lost:
+        if run.attempt >= max_attempts:
+            run.error = (f"its worker stopped responding {_where(run)} on each of "
+                         f"{run.attempt} attempts (last: {run.worker_host}); the session may "
+                         "need more memory or time than a worker has")
+            run.status, run.finished_at = RunStatus.failed.value, now
+            out.failed.append(run.id)
+        else:
+            run.status, run.worker_host = RunStatus.queued.value, None
+            run.error = f"worker went silent {_where(run)}; queued again"
+            out.requeue.append((run.id, run.task_id))
+    db.flush()
+    return out

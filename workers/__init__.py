@@ -1,0 +1,1 @@
+"""Celery workers: a thin adapter running services.pipeline on queued runs."""

@@ -1,0 +1,92 @@
+"""Celery tasks: process a run (retried with backoff on transient errors only) and the
+watchdog. Each worker process sets torch to one thread and loads the models once."""
+
+from __future__ import annotations
+
+import contextlib
+import logging
+import os
+import random
+from typing import Any
+
+from celery.signals import worker_process_init
+
+from services.settings import get_settings
+from services.store import runs
+from services.store.db import dispose_all, transaction
+from workers.celery_app import PROCESS_TASK, WATCHDOG_TASK, app, enqueue_run
+from workers.execute import TransientFailure, execute, give_up
+
+log = logging.getLogger(__name__)
+
+
+def limit_threads() -> None:
+    """One compute thread per worker process (set before torch is imported, and after)."""
+    for var in ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENBLAS_NUM_THREADS"):
+        os.environ[var] = "1"
+    import torch
+
+    torch.set_num_threads(1)
+    with contextlib.suppress(RuntimeError):  # already set in this process
+        torch.set_num_interop_threads(1)
+
+
+def load_models() -> None:
+    """Load what the pipeline needs once per process, before the first run."""
+    from services import pipeline
+
+    warm = getattr(pipeline, "load_models", None)
+    if warm is not None:
+        warm()
+        return
+    from services.kinematics.infer import DEFAULT_FILE, shipped_model
+
+    if (get_settings().weights_dir / DEFAULT_FILE).exists():
+        shipped_model()
+
+
+@worker_process_init.connect
+def _init_process(**_: Any) -> None:
+    dispose_all()  # never share the parent's database connections across fork
+    limit_threads()
+    try:
+        load_models()
+    except Exception:  # a broken checkpoint fails each run with its message instead
+        log.exception("loading the models failed")
+
+
+def backoff_s(retries: int) -> float:
+    """Exponential backoff with jitter for retry number `retries` (0-based)."""
+    base = get_settings().retry_backoff_s * (2 ** retries)
+    return base * random.uniform(0.8, 1.2)
+
+
+@app.task(name=PROCESS_TASK, bind=True, acks_late=True, reject_on_worker_lost=True)
+def process_run(self: Any, run_id: int) -> str:
+    """Process run `run_id`; returns its end state."""
+    try:
+        report = execute(run_id)
+    except TransientFailure as e:
+        if self.request.retries >= get_settings().task_retries:
+            give_up(run_id, str(e))
+            return "failed"
+        raise self.retry(exc=e.cause, countdown=backoff_s(self.request.retries),
+                         max_retries=get_settings().task_retries) from e
+    log.info("run %s: %s %s", run_id, report.status, report.detail)
+    return report.status
+
+
+@app.task(name=WATCHDOG_TASK)
+def watchdog() -> dict[str, list[int]]:
+    """Fail runs past their deadline; requeue runs whose worker went silent."""
+    s = get_settings()
+    with transaction() as db:
+        swept = runs.sweep(db, heartbeat_timeout_s=s.heartbeat_timeout_s,
+                           max_attempts=s.max_attempts)
+        budgets = {run_id: db.get(runs.Run, run_id).budget_s for run_id, _ in swept.requeue}
+    for run_id, task_id in swept.requeue:
+        enqueue_run(run_id, task_id, budgets[run_id])
+    if swept.requeue or swept.failed:
+        log.warning("watchdog: requeued %s, failed %s", [r for r, _ in swept.requeue],
+                    swept.failed)
+    return {"requeued": [r for r, _ in swept.requeue], "failed": swept.failed}
