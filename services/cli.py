@@ -152,6 +152,7 @@ def eval_kinematics(
     as_json: bool = typer.Option(False, "--json"),
     weights: Path = typer.Option(None, help="checkpoint (default: the shipped one)"),
     ablation: Path = typer.Option(None, help="insole-masked checkpoint (default: shipped)"),
+    record: bool = typer.Option(False, help="store the figures in the weights manifest"),
 ) -> None:
     """KinematicsNet accuracy, with the pressure ablation side by side."""
     from services.kinematics.evaluate import evaluate
@@ -162,6 +163,12 @@ def eval_kinematics(
     abl = ablation or _weights("kinematics_nopressure.pt")
     if abl.exists():
         rows["insoles_masked"] = evaluate(files, load_model(abl))
+    if record:
+        from services.weights.manifest import update_entry
+
+        names = {"with_insoles": "kinematics", "insoles_masked": "kinematics_nopressure"}
+        for key, row in rows.items():
+            update_entry(_weights(""), names[key], {"evaluation": {"data": str(data), **row}})
     if as_json:
         typer.echo(json.dumps(rows["with_insoles"] | {"ablation": rows.get("insoles_masked")},
                               indent=2))

@@ -219,7 +219,8 @@ def train(data: Path, out: Path, cfg: TrainConfig, progress: bool = True,
             "dir": str(data), "files": len(seqs), "train_files": len(train_seqs),
             "val_files": len(val_seqs), "hours": round(frames / 60 / 3600, 3),
             "generator": {k: manifest_data.get(k) for k in
-                          ("generator_version", "seed", "noise", "total_hours")
+                          ("generator", "seed", "sequences", "seconds", "noise", "total_hours",
+                           "created")
                           if k in manifest_data},
         },
         "config": asdict(cfg),
