@@ -225,7 +225,6 @@ def train(data: Path, out: Path, cfg: DynamicsTrainConfig, kinematics_weights: P
                        terminal=np.stack(buf["term"]).astype(float), last_values=last_v,
                        next_values=np.stack(buf["nval"]))
         torch.set_num_threads(cfg.update_threads)  # the env workers idle during updates
-        model.norm.update(torch.as_tensor(roll.obs.reshape(-1, obs_dim)))
         fake = np.stack(buf["fake"]).reshape(-1, hist.shape[1] * hist.shape[2])
         dstats: dict[str, float] = {}
         for _ in range(cfg.disc_updates):
@@ -237,6 +236,8 @@ def train(data: Path, out: Path, cfg: DynamicsTrainConfig, kinematics_weights: P
             dl.backward()
             dopt.step()
         pstats = update(model, opt, roll, ppo, rng)
+        # after the update: the ratios above compare policies under one normalisation
+        model.norm.update(torch.as_tensor(roll.obs.reshape(-1, obs_dim)))
         torch.set_num_threads(1)
         it += 1
         samples += N * H
