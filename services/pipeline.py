@@ -48,11 +48,9 @@ class PipelineResult:
 
     def save(self, path: Path) -> Path:
         """Write the arrays as RESULT.npz (atomically)."""
-        path.parent.mkdir(parents=True, exist_ok=True)
-        tmp = path.with_name(path.name + ".tmp.npz")
-        np.savez_compressed(tmp, **self.arrays)
-        tmp.replace(path)
-        return path
+        from services.atomic import atomic_write
+
+        return atomic_write(path, lambda f: np.savez_compressed(f, **self.arrays))
 
 
 def _validate(ctx: Context, progress: StageProgress) -> None:

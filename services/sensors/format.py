@@ -23,10 +23,7 @@ import csv
 import difflib
 import io
 import json
-import os
-import tempfile
 import zipfile
-from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import IO
@@ -34,6 +31,7 @@ from typing import IO
 import numpy as np
 from pydantic import ValidationError
 
+from services.atomic import atomic_write
 from services.body import rotations as rot
 from services.sensors.insole import derive_contact, derive_insole_from_cells
 from services.sensors.validation import (
@@ -149,20 +147,6 @@ class Session:
 # ---------------------------------------------------------------- writing
 
 
-def _atomic_write(path: Path, write: Callable[[IO[bytes]], None]) -> None:
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "wb") as f:
-            write(f)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        with contextlib.suppress(FileNotFoundError):
-            os.unlink(tmp)
-        raise
-
-
 def csv_columns() -> list[tuple[str, str, tuple[int, ...]]]:
     """CSV columns in order: (column name, array name, index into the array's trailing dims)."""
     cols: list[tuple[str, str, tuple[int, ...]]] = []
@@ -198,7 +182,7 @@ def write_session(session: Session, path: str | Path) -> Path:
             f.write((",".join(c for c, _, _ in cols) + "\n").encode())
             np.savetxt(f, data, fmt=_CSV_FORMAT, delimiter=",")
 
-    _atomic_write(path, write)
+    atomic_write(path, write)
     return path
 
 

@@ -11,8 +11,10 @@ import tempfile
 from abc import ABC, abstractmethod
 from collections.abc import Iterator
 from pathlib import Path
-from typing import Any
+from typing import IO, Any
 from urllib.parse import unquote, urlparse
+
+from services.atomic import atomic_write
 
 READ_CHUNK = 256 * 1024
 _KEY = re.compile(r"^[A-Za-z0-9._-]+(/[A-Za-z0-9._-]+)*$")
@@ -106,18 +108,12 @@ class LocalBlobStore(BlobStore):
     def put_file(self, key: str, path: Path, content_type: str = "application/octet-stream"
                  ) -> int:
         target = self.path(key)
-        target.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(dir=target.parent, prefix=f".{target.name}.", suffix=".tmp")
-        try:
-            with os.fdopen(fd, "wb") as out, open(path, "rb") as src:
+
+        def copy(out: IO[bytes]) -> None:
+            with open(path, "rb") as src:
                 shutil.copyfileobj(src, out, READ_CHUNK)
-                out.flush()
-                os.fsync(out.fileno())
-            os.replace(tmp, target)
-        except BaseException:
-            with contextlib.suppress(FileNotFoundError):
-                os.unlink(tmp)
-            raise
+
+        atomic_write(target, copy)
         return target.stat().st_size
 
     def size(self, key: str) -> int:

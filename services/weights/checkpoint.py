@@ -8,13 +8,12 @@ from typing import Any
 
 import torch
 
+from services.atomic import atomic_write
+
 
 def save_atomic(obj: Any, path: Path) -> None:
     """torch.save to a temporary file beside `path`, then rename (never a partial file)."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(path.name + ".tmp")
-    torch.save(obj, tmp)
-    tmp.replace(path)
+    atomic_write(path, lambda f: torch.save(obj, f))
 
 
 def check_resumable(saved: dict, current: dict, overridable: tuple[str, ...], path: Path) -> None:

@@ -3,11 +3,11 @@
 from __future__ import annotations
 
 import json
-import os
-import tempfile
 from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
+
+from services.atomic import atomic_write
 
 MANIFEST_NAME = "manifest.json"
 PIPELINE_MODELS = ("kinematics", "dynamics")  # the checkpoints a processing run uses
@@ -32,13 +32,8 @@ def update_entry(weights_dir: Path, name: str, entry: dict[str, Any]) -> dict[st
     current.update(entry)
     current["updated"] = datetime.now(UTC).isoformat(timespec="seconds")
     data["models"][name] = current
-    weights_dir.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=weights_dir, suffix=".json.tmp")
-    with os.fdopen(fd, "w") as f:
-        json.dump(data, f, indent=2, sort_keys=True)
-        f.write("\n")
-    os.chmod(tmp, 0o644)
-    os.replace(tmp, manifest_path(weights_dir))
+    text = json.dumps(data, indent=2, sort_keys=True) + "\n"
+    atomic_write(manifest_path(weights_dir), lambda f: f.write(text.encode()))
     return current
 
 
