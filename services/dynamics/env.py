@@ -37,6 +37,7 @@ import numpy as np
 
 from services.body import humanoid as hum
 from services.body.skeleton import FOOT_JOINTS, NUM_JOINTS, TOE_JOINTS
+from services.dynamics.balance import BalanceAssist
 from services.dynamics.reference import EstFrame, Reference, TruthFrame
 from services.dynamics.state_difference import (
     DIFF_DIM,
@@ -156,6 +157,7 @@ class HumanoidEnv:
         self._v_qpos, self._v_qvel, self._v_ctrl = d.qpos, d.qvel, d.ctrl
         self._state: SimState | None = None
         self._warn0 = 0
+        self.balance = BalanceAssist(self.model, self.data, self.spec.kp)
         mujoco.mj_forward(self.model, self.data)
         self._finish(1)
 
@@ -248,6 +250,13 @@ class HumanoidEnv:
         return float((corners[..., 2] - ground).min())
 
     # -- step --------------------------------------------------------------------------------
+
+    def base_targets(self, ref: Reference, t: int, balance: bool) -> np.ndarray:
+        """The targets (69,) the policy's residual is added to for the step reaching frame t:
+        the estimate's hinge angles, plus the balance feedforward (balance.py) if asked."""
+        if not balance:
+            return ref.targets[t]
+        return ref.targets[t] + self.balance.offsets(ref, t, self.sim_state().foot_contact)
 
     def step(self, targets: np.ndarray) -> StepResult:
         """Run one control step towards hinge targets (69,) rad, actuator (SMPL hinge) order;
@@ -439,6 +448,7 @@ class TrackingConfig:
     fall_distance: float = FALL_DISTANCE_M
     min_root_height: float = FALL_ROOT_HEIGHT_M
     power_weight: float = POWER_WEIGHT
+    balance: bool = True  # the residual acts around the balance feedforward (balance.py)
 
     def __post_init__(self) -> None:
         if self.episode_frames < 1:
@@ -449,10 +459,12 @@ class TrackingEnv:
     """Training episodes tracking references with truth (gym-like; one env per process slot).
 
     reset() → obs; step(action) → (obs, reward, terminated, truncated, info). The action is
-    the residual (69,) rad added to the estimate's hinge targets of the frame being reached
-    (ActorCritic.residual gives it). reward = PHC imitation reward − power_weight · power; the
-    AMP reward is the trainer's (from `amp_features(info)`). info holds per step: imitation,
-    power, reward_task, frame, ref (index) and the amp_* inputs of the new state.
+    the residual (69,) rad added to the base targets of the frame being reached
+    (`HumanoidEnv.base_targets`: the estimate's hinge angles, plus the balance feedforward
+    when `config.balance`; ActorCritic.residual gives it). reward = PHC imitation reward −
+    power_weight · power; the AMP reward is the trainer's (from `amp_features(info)`). info
+    holds per step: imitation, power, reward_task, frame, ref (index) and the amp_* inputs of
+    the new state.
     Terminated on a fall (`has_fallen` against the truth); truncated at the reference's end or
     after `config.episode_frames` steps. References of several subjects get one HumanoidEnv
     per subject.
@@ -518,7 +530,7 @@ class TrackingEnv:
                              "hinge target residuals in rad")
         ref, env, cfg = self.ref, self.env, self.config
         t = self.frame + 1
-        res = env.step(ref.targets[t] + action)
+        res = env.step(env.base_targets(ref, t, cfg.balance) + action)
         self.frame, self.steps = t, self.steps + 1
         sim = res.state
         truth = ref.truth_frame(t)

@@ -46,13 +46,17 @@ class DynamicsNet:
     """The trained policy and discriminator; `zero_residual` gives plain PD tracking."""
 
     def __init__(self, policy: ActorCritic, disc: Discriminator, zero_residual: bool = False,
-                 name: str = "") -> None:
+                 name: str = "", balance: bool = False) -> None:
         self.policy, self.disc = policy.eval(), disc.eval()
         self.zero_residual = zero_residual
         self.name = name
+        self.balance = balance  # residual around the balance feedforward (as trained)
 
     @classmethod
-    def load(cls, path: Path, zero_residual: bool = False) -> DynamicsNet:
+    def load(cls, path: Path, zero_residual: bool = False,
+             balance: bool | None = None) -> DynamicsNet:
+        """The checkpoint at path; `balance` None: as it was trained (plain PD tracking when
+        zero_residual)."""
         if not path.exists():
             raise FileNotFoundError(f"DynamicsNet weights not found at {path}; run "
                                     "`grip train dynamics` or check GRIP_WEIGHTS_DIR")
@@ -65,7 +69,10 @@ class DynamicsNet:
         policy.load_state_dict(ck["policy"])
         disc = Discriminator(tuple(ck["disc_config"]["hidden"]))
         disc.load_state_dict(ck["disc"])
-        return cls(policy, disc, zero_residual, name=path.name)
+        trained = bool(ck.get("controller", {}).get("balance", False))
+        if balance is None:
+            balance = trained and not zero_residual
+        return cls(policy, disc, zero_residual, name=path.name, balance=balance)
 
     @torch.no_grad()
     def residual(self, obs: np.ndarray) -> np.ndarray:
@@ -137,7 +144,7 @@ def rollout(ref: Reference, net: DynamicsNet, cfg: RecoveryConfig | None = None,
         if progress is not None and t % N == 0:
             progress(t / T)
         obs = env.observation(ref, t)
-        res = env.step(ref.targets[t] + net.residual(obs))
+        res = env.step(env.base_targets(ref, t, net.balance) + net.residual(obs))
         state = res.state
         if force_fall_at is not None and t == force_fall_at:
             q = state.qpos.copy()

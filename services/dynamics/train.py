@@ -66,6 +66,12 @@ class DynamicsTrainConfig:
     # anything else wants the cores; collection runs on one thread too
     update_threads: int = 1
     max_iterations: int = 0  # 0: until the time budget is spent
+    balance: bool = True  # residual around the balance feedforward (balance.py)
+    # KL-adaptive step size: lr ÷ 1.5 when an update's approx KL exceeds 2 × target, × 1.5
+    # below target / 2, within [lr_min, lr_max]
+    target_kl: float = 0.01
+    lr_min: float = 1e-5
+    lr_max: float = 5e-4
 
 
 def build_references(data: Path, limit: int, kinematics_weights: Path) -> list[Reference]:
@@ -112,6 +118,18 @@ class RealMotion:
         return np.stack(out)
 
 
+def adapt_lr(opt: torch.optim.Optimizer, approx_kl: float, cfg: DynamicsTrainConfig) -> float:
+    """KL-adaptive step size (see DynamicsTrainConfig.target_kl); returns the new lr."""
+    for g in opt.param_groups:
+        lr = g["lr"]
+        if approx_kl > 2.0 * cfg.target_kl:
+            lr /= 1.5
+        elif approx_kl < 0.5 * cfg.target_kl:
+            lr *= 1.5
+        g["lr"] = float(np.clip(lr, cfg.lr_min, cfg.lr_max))
+    return float(opt.param_groups[0]["lr"])
+
+
 def train(data: Path, out: Path, cfg: DynamicsTrainConfig, kinematics_weights: Path,
           progress: bool = True, manifest_name: str | None = "dynamics") -> dict:
     """Train (or resume) DynamicsNet and write `out`; returns the manifest summary."""
@@ -124,7 +142,8 @@ def train(data: Path, out: Path, cfg: DynamicsTrainConfig, kinematics_weights: P
     refs = build_references(data, cfg.sequences, kinematics_weights)
     real = RealMotion(refs, np.random.default_rng(cfg.seed + 1))
     tcfg = TrackingConfig(episode_frames=cfg.episode_frames, angle_noise=cfg.angle_noise,
-                          vel_noise=cfg.vel_noise, power_weight=cfg.power_weight)
+                          vel_noise=cfg.vel_noise, power_weight=cfg.power_weight,
+                          balance=cfg.balance)
     factory = functools.partial(_subset_env, refs=refs, envs=cfg.envs, seed=cfg.seed,
                                 config=tcfg)
     venv = VecEnv(factory, cfg.envs, num_workers=cfg.workers)
@@ -137,8 +156,10 @@ def train(data: Path, out: Path, cfg: DynamicsTrainConfig, kinematics_weights: P
     dopt = torch.optim.Adam(disc.parameters(), lr=cfg.disc_lr)
     ppo = PPOConfig(lr=cfg.lr, epochs=cfg.ppo_epochs, minibatches=cfg.minibatches)
     it, samples, elapsed = 0, 0, 0.0
+    rec: dict = {}
     ckpt = out.with_suffix(".ckpt")
     log_path = out.with_suffix(".log.csv")
+    out.parent.mkdir(parents=True, exist_ok=True)
     if ckpt.exists():
         c = torch.load(ckpt, weights_only=False)
         check_resumable(c["config"], asdict(cfg), RESUMABLE_OVERRIDES, ckpt)
@@ -148,16 +169,18 @@ def train(data: Path, out: Path, cfg: DynamicsTrainConfig, kinematics_weights: P
         dopt.load_state_dict(c["dopt"])
         it, samples, elapsed, rng = c["iteration"], c["samples"], c["elapsed_s"], c["rng"]
         torch.set_rng_state(c["torch_rng"])
+        rec = c.get("last_log", {})
 
     def save_ckpt() -> None:
         save_atomic({"config": asdict(cfg), "model": model.state_dict(),
                      "disc": disc.state_dict(), "opt": opt.state_dict(),
                      "dopt": dopt.state_dict(), "iteration": it, "samples": samples,
-                     "elapsed_s": elapsed, "rng": rng, "torch_rng": torch.get_rng_state()}, ckpt)
+                     "elapsed_s": elapsed, "rng": rng, "torch_rng": torch.get_rng_state(),
+                     "last_log": rec}, ckpt)
 
     fields = ["iteration", "samples", "elapsed_s", "samples_per_s", "mean_return",
               "mean_episode_len", "imitation", "amp_reward", "power", "disc_acc", "disc_loss",
-              "policy_loss", "value_loss", "approx_kl", "clip_frac", "action_std"]
+              "policy_loss", "value_loss", "approx_kl", "clip_frac", "action_std", "lr"]
     new_log = not log_path.exists() or it == 0
     log_f = log_path.open("w" if new_log else "a", newline="")
     log = csv.DictWriter(log_f, fieldnames=fields)
@@ -173,7 +196,6 @@ def train(data: Path, out: Path, cfg: DynamicsTrainConfig, kinematics_weights: P
     done_len: list[float] = []
     t_start = time.monotonic() - elapsed
     last_ckpt = time.monotonic()
-    rec: dict = {}
     bar = tqdm(disable=not progress, desc="dynamics", unit="it")
     while True:
         elapsed = time.monotonic() - t_start
@@ -236,6 +258,7 @@ def train(data: Path, out: Path, cfg: DynamicsTrainConfig, kinematics_weights: P
             dl.backward()
             dopt.step()
         pstats = update(model, opt, roll, ppo, rng)
+        adapt_lr(opt, pstats["approx_kl"], cfg)
         # after the update: the ratios above compare policies under one normalisation
         model.norm.update(torch.as_tensor(roll.obs.reshape(-1, obs_dim)))
         torch.set_num_threads(1)
@@ -249,7 +272,8 @@ def train(data: Path, out: Path, cfg: DynamicsTrainConfig, kinematics_weights: P
                "imitation": float(np.mean(imit)), "amp_reward": float(np.mean(ampr)),
                "power": float(np.mean(pw)), "disc_acc": dstats.get("disc_acc", float("nan")),
                "disc_loss": dstats.get("disc_loss", float("nan")),
-               "action_std": model.log_std.detach().exp().mean().item(), **pstats}
+               "action_std": model.log_std.detach().exp().mean().item(),
+               "lr": opt.param_groups[0]["lr"], **pstats}
         log.writerow({k: rec.get(k) for k in fields})
         log_f.flush()
         bar.update(1)
@@ -277,6 +301,7 @@ def train(data: Path, out: Path, cfg: DynamicsTrainConfig, kinematics_weights: P
         "last_log": {k: rec.get(k) for k in fields},
     }
     save_atomic({"kind": "dynamics", "policy_config": model.config,
+                 "controller": {"balance": cfg.balance},
                  "disc_config": disc.config, "policy": model.state_dict(),
                  "disc": disc.state_dict(), "train": summary}, out)
     summary["sha256"] = file_sha256(out)

@@ -63,12 +63,16 @@ def pelvis_track(
     feet: tuple[FootTrack, FootTrack],
     legs: tuple[LegGeometry, LegGeometry],
     anchors: tuple[Anchors, Anchors] | None = None,
+    xy_offset: np.ndarray | None = None,
 ) -> PelvisTrack:
     """The pelvis at times t, for the planned support keys and the feet's (base) tracks.
 
     anchors (per side, optional): instants at which that leg must reach an ankle position with
-    the knee bent by a given angle (the trailing leg at toe-off), lowering the pelvis there."""
+    the knee bent by a given angle (the trailing leg at toe-off), lowering the pelvis there.
+    xy_offset (N, 2), optional: added to the keyed horizontal path (the dynamics correction)."""
     xy = smooth(keyed(plan.support_t, plan.support[:, :2], t), fps, SMOOTHING_S["xy"])
+    if xy_offset is not None:
+        xy = xy + xy_offset
     heading = smooth(keyed(plan.support_t, plan.support[:, 2], t), fps, SMOOTHING_S["heading"])
     ch = {c: smooth(keyed(*plan.channels[c], t), fps, SMOOTHING_S[c]) for c in CHANNELS}
     quat = rot.quat_mul(

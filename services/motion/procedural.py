@@ -5,7 +5,9 @@ Pipeline: footstep plan (footsteps.py) → per-foot trajectories with heel / toe
 each toe-off for the trailing knee to stay bent (pelvis.py) → push-off: the heel raised as far
 as that knee needs, feet and pelvis redone (twice) → swing lift sized for the target knee
 flexion, toe clearance → analytic leg IK on the SMPL offsets (leg_ik.py) → spine, head and
-arms (upper_body.py). Everything is vectorised over frames; Python loops run per step only.
+arms (upper_body.py) → the pelvis shifted so the whole-body CoM follows an inverted pendulum whose
+ZMP stays within the support (com_dynamics.py; three
+passes). Everything is vectorised over frames; Python loops run per step only.
 
 `generate(programme, subject, fps)` synthesises a given programme; `generate_motion(seed,
 seconds, fps)` draws a subject and a random programme from the seed (deterministic in it).
@@ -20,6 +22,7 @@ from dataclasses import replace
 import numpy as np
 
 from services.body import rotations as rot
+from services.body.anthropometry import body_com
 from services.body.skeleton import NUM_JOINTS, Skeleton
 from services.motion.activities import (
     Activity,
@@ -28,6 +31,7 @@ from services.motion.activities import (
     random_programme,
 )
 from services.motion.clip import Motion
+from services.motion.com_dynamics import feasible_cop, lipm_com
 from services.motion.foot_motion import (
     FootGeometry,
     FootTrack,
@@ -59,6 +63,7 @@ __all__ = [
 
 KNEE_AXIS_FOOT_SHARE = 0.5  # the knee points between the foot and the path heading
 MAX_LIFT_FRAC = 0.45  # of the leg length
+COM_PASSES = 3  # pelvis corrections towards the inverted-pendulum CoM path
 PUSH_OFF_PASSES = 2  # push-off → feet → pelvis refinements (the pelvis rises as legs shorten)
 
 
@@ -75,16 +80,45 @@ def synthesize(plan: Plan, fps: float = 60.0, frames: int | None = None) -> Moti
     skel = Skeleton(subject.height_m)
     feet_geo = (foot_geometry(skel, 0), foot_geometry(skel, 1))
     legs = (leg_geometry(skel, 0), leg_geometry(skel, 1))
+    offset = np.zeros((t.shape[0], 2))
+    for k in range(COM_PASSES + 1):
+        local, pelvis, tracks, tables = _pose(plan, t, fps, skel, feet_geo, legs, offset)
+        if k == COM_PASSES:
+            break
+        # shift the pelvis by the gap between the pose's CoM and the pendulum's
+        pos, glob = skel.fk(local, pelvis.pos)
+        com = body_com(skel, subject.mass_kg, pos, glob)
+        cop, support = feasible_cop(com, tracks, feet_geo, fps)
+        offset = offset + lipm_com(cop, support, com, fps) - com[:, :2]
+    contact = np.stack([tracks[0].contact, tracks[1].contact], axis=-1).astype(float)
+    return Motion(
+        fps=float(fps),
+        root_pos=pelvis.pos[:n].copy(),
+        local_quat=local[:n].copy(),
+        height_m=subject.height_m,
+        mass_kg=subject.mass_kg,
+        contact=contact[:n].copy(),
+        labels=list(plan.labels),
+    )
+
+
+
+def _pose(plan: Plan, t: np.ndarray, fps: float, skel: Skeleton,
+          feet_geo: tuple[FootGeometry, FootGeometry], legs: tuple[LegGeometry, LegGeometry],
+          xy_offset: np.ndarray) -> tuple[np.ndarray, PelvisTrack, tuple[FootTrack, FootTrack],
+                                          tuple[StanceTable, StanceTable]]:
+    """Local rotations (N, 24, 4), pelvis, foot tracks and stance tables of a plan whose
+    pelvis path is shifted by xy_offset (N, 2)."""
     tables = plan.stances
     anchors = (push_off_anchors(feet_geo[0], tables[0]), push_off_anchors(feet_geo[1], tables[1]))
     tracks = tuple(base_track(feet_geo[s], tables[s], t, SIDE_SIGN[s]) for s in (0, 1))
-    pelvis = pelvis_track(plan, t, fps, tracks, legs, anchors)
+    pelvis = pelvis_track(plan, t, fps, tracks, legs, anchors, xy_offset)
     # push-off: raise the heel at toe-off as far as the trailing knee needs, then redo the feet
     # and the pelvis (whose reach bound only loosens when an ankle comes closer)
     for _ in range(PUSH_OFF_PASSES):
         tables = tuple(_with_push_off(tables[s], feet_geo[s], legs[s], pelvis, t) for s in (0, 1))
         tracks = tuple(base_track(feet_geo[s], tables[s], t, SIDE_SIGN[s]) for s in (0, 1))
-        pelvis = pelvis_track(plan, t, fps, tracks, legs, anchors)
+        pelvis = pelvis_track(plan, t, fps, tracks, legs, anchors, xy_offset)
     local = np.zeros((t.shape[0], NUM_JOINTS, 4))
     local[..., 0] = 1.0
     local[:, 0] = pelvis.quat
@@ -103,17 +137,7 @@ def synthesize(plan: Plan, fps: float = 60.0, frames: int | None = None) -> Moti
         local[:, ANKLE[side]] = ankle_l
         local[:, TOE[side]] = track.toe_quat()
     upper_body(local, pelvis.quat, pelvis.heading, pelvis.channels)
-    contact = np.stack([tracks[0].contact, tracks[1].contact], axis=-1).astype(float)
-    return Motion(
-        fps=float(fps),
-        root_pos=pelvis.pos[:n].copy(),
-        local_quat=local[:n].copy(),
-        height_m=subject.height_m,
-        mass_kg=subject.mass_kg,
-        contact=contact[:n].copy(),
-        labels=list(plan.labels),
-    )
-
+    return local, pelvis, tracks, tables
 
 def _hip_path(leg: LegGeometry, pelvis: PelvisTrack) -> np.ndarray:
     """World position (N, 3) of one leg's hip joint."""

@@ -90,7 +90,8 @@ def test_curves_have_101_samples_and_the_expected_shape(result):
     for side in ("left", "right"):
         mean = np.array(knee[side]["mean"])
         assert mean.shape == (101,) and len(knee[side]["sd"]) == 101
-        assert mean.max() == pytest.approx(math.degrees(cyc.knee_peak[0]), abs=4.0)
+        # the swing knee peak is planned; the CoM correction moves the hips by a few cm
+        assert mean.max() == pytest.approx(math.degrees(cyc.knee_peak[0]), abs=6.0)
         assert np.argmax(mean) > 60  # peak knee flexion in swing
         hip = np.array(result["curves"]["hip"]["flexion"][side]["mean"])
         assert hip[0] > 15 and hip.min() < 0  # flexed at initial contact, extended late
