@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import asyncio
+import io
 import time
 from collections.abc import AsyncIterator
 from typing import Annotated
@@ -10,19 +11,20 @@ from typing import Annotated
 import numpy as np
 from fastapi import APIRouter, Header, HTTPException, Query, Request, status
 from fastapi.concurrency import run_in_threadpool
-from fastapi.responses import StreamingResponse
+from fastapi.responses import Response, StreamingResponse
 from sqlalchemy import func, select
 
 from api.deps import Caller, owned
 from api.errors import Unprocessable
 from api.ranges import blob_response
 from api.schemas import ArtifactOut, ErrorOut, FramesOut, MetricsOut, Page, RunOut
+from services.analysis.exports import FORMATS, MEDIA_TYPES, export
 from services.settings import get_settings
 from services.store import frames, runs
 from services.store.accounts import Principal
 from services.store.blobs import open_blob_store
 from services.store.db import reading, transaction
-from services.store.models import Artifact, Run, RunMetrics, RunStatus
+from services.store.models import Artifact, Run, RunMetrics, RunStatus, SessionRecord, Subject
 
 router = APIRouter(tags=["runs"])
 MAX_FRAMES_PER_REQUEST = 3600
@@ -185,6 +187,36 @@ def run_result(who: Caller, run_id: int,
                range: Annotated[str | None, Header()] = None) -> StreamingResponse:
     """All per-frame results as one .npz (HTTP range requests supported)."""
     return _artifact_response(who, run_id, "result.npz", range)
+
+
+@router.get("/runs/{run_id}/export.{fmt}",
+            responses={200: {"content": {t: {} for t in set(MEDIA_TYPES.values())}},
+                       404: {"model": ErrorOut}, 409: {"model": ErrorOut}})
+async def run_export(who: Caller, run_id: int, fmt: str) -> Response:
+    """The run's results in a lab format: c3d (joint centres, GRF, events), trc (joint
+    centres), mot (joint angles and GRF), bvh (SMPL hierarchy), csv (tidy per-frame table)."""
+    if fmt.lower() not in FORMATS:
+        raise HTTPException(status.HTTP_404_NOT_FOUND,
+                            f"no export format {fmt!r}; one of {', '.join(FORMATS)}")
+    run = _succeeded(_run(run_id, who))
+    with reading() as db:
+        art = db.scalar(select(Artifact).where(Artifact.run_id == run.id,
+                                               Artifact.name == "result.npz"))
+        session = db.get(SessionRecord, run.session_id)
+        subject = db.get(Subject, session.subject_id) if session and session.subject_id else None
+        body = {"height_m": subject.height_m, "mass_kg": subject.mass_kg} if subject else None
+    if art is None:
+        raise HTTPException(status.HTTP_404_NOT_FOUND, f"run {run_id} has no result archive")
+
+    def build() -> bytes:
+        raw = open_blob_store().read_bytes(art.blob_key)
+        with np.load(io.BytesIO(raw), allow_pickle=False) as z:
+            arrays = {k: z[k] for k in z.files}
+        return export(arrays, fmt.lower(), body, name=f"run-{run.id}")
+
+    data = await run_in_threadpool(build)
+    return Response(data, media_type=MEDIA_TYPES[fmt.lower()], headers={
+        "Content-Disposition": f'attachment; filename="run-{run.id}.{fmt.lower()}"'})
 
 
 @router.get("/runs/{run_id}/artifacts/{name}", response_class=StreamingResponse)

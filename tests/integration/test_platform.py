@@ -102,6 +102,23 @@ def test_results_readable_through_every_endpoint(stack: Stack, processed: Proces
         assert c.get(f"/sessions/{sid}")["sha256"] == processed.session["sha256"]
         assert [r["id"] for r in c.get(f"/sessions/{sid}/runs")][0] == rid
 
+        # lab exports, read back: C3D with ezc3d, the text formats by their headers
+        import ezc3d
+
+        c3d = c.http.get(f"/api/v1/runs/{rid}/export.c3d")
+        assert c3d.status_code == 200
+        assert "attachment" in c3d.headers["content-disposition"]
+        path = stack.base / f"run-{rid}.c3d"
+        path.write_bytes(c3d.content)
+        points = ezc3d.c3d(str(path))["data"]["points"]
+        assert points.shape[2] == 600
+        for fmt, head in (("trc", "PathFileType"), ("mot", "endheader"), ("bvh", "HIERARCHY")):
+            r = c.http.get(f"/api/v1/runs/{rid}/export.{fmt}")
+            assert r.status_code == 200 and head in r.text, fmt
+        table = c.http.get(f"/api/v1/runs/{rid}/export.csv").text.splitlines()
+        assert len(table) == 601 and table[0].startswith("frame,time_s")
+        assert c.http.get(f"/api/v1/runs/{rid}/export.xlsx").status_code == 404
+
         subject = c.get("/subjects", code="P-001")["items"][0]
         assert subject["height_m"] == pytest.approx(processed.session["meta"]["subject"]
                                                     ["height_m"])
