@@ -132,7 +132,7 @@ class BalanceAssist:
             k = self._hip_hinges[i]
             axes = d.xaxis[self._hip_joints[i]]  # (3, 3): world axes of the hip's hinges
             # hinge torques τ act on the pelvis as −Σ τ_k a_k: solve for −torque.
-            tau[k] += np.linalg.lstsq(axes.T, -w * torque, rcond=None)[0]
+            tau[k] += np.linalg.solve(axes.T, -w * torque)
         return tau
 
     def offsets(self, ref: Reference, t: int, contact: np.ndarray) -> np.ndarray:

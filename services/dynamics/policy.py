@@ -67,10 +67,14 @@ class ActorCritic(nn.Module):
             self.actor[-1].weight.mul_(0.01)
             self.actor[-1].bias.zero_()
 
-    def distribution(self, obs: torch.Tensor) -> tuple[torch.distributions.Normal, torch.Tensor]:
+    def _features(self, obs: torch.Tensor) -> torch.Tensor:
         z = self.norm(obs)
         if self.map_encoder is not None:
             z = torch.cat([z[..., :-self.map_dim], self.map_encoder(z[..., -self.map_dim:])], -1)
+        return z
+
+    def distribution(self, obs: torch.Tensor) -> tuple[torch.distributions.Normal, torch.Tensor]:
+        z = self._features(obs)
         mean = self.actor(z)
         std = self.log_std.clamp(-5.0, 0.5).exp().expand_as(mean)
         return torch.distributions.Normal(mean, std), self.critic(z).squeeze(-1)
@@ -82,6 +86,12 @@ class ActorCritic(nn.Module):
         dist, value = self.distribution(obs)
         a = dist.mean if deterministic else dist.sample()
         return a, dist.log_prob(a).sum(-1), value
+
+    @torch.inference_mode()
+    def mean_residual(self, obs: torch.Tensor) -> torch.Tensor:
+        """The deterministic policy's hinge target offsets (rad): the actor's mean only (no
+        critic, no distribution), for inference."""
+        return self.residual(self.actor(self._features(obs)))
 
     def residual(self, action: torch.Tensor) -> torch.Tensor:
         """Normalised action → hinge target offsets (rad)."""

@@ -51,6 +51,7 @@ class DynamicsNet:
         self.zero_residual = zero_residual
         self.name = name
         self.balance = balance  # residual around the balance feedforward (as trained)
+        self._mlp = _NumpyActor(policy)
 
     @classmethod
     def load(cls, path: Path, zero_residual: bool = False,
@@ -78,12 +79,40 @@ class DynamicsNet:
     def residual(self, obs: np.ndarray) -> np.ndarray:
         if self.zero_residual:
             return np.zeros(hum.NUM_HINGES)
-        a, _, _ = self.policy.act(torch.as_tensor(obs)[None], deterministic=True)
-        return self.policy.residual(a)[0].numpy().astype(np.float64)
+        return self._mlp(obs)
 
     @torch.no_grad()
     def real_probability(self, window: np.ndarray) -> float:
         return float(self.disc.probability(torch.as_tensor(window.reshape(1, -1)))[0])
+
+
+class _NumpyActor:
+    """The policy's deterministic residual (ActorCritic.mean_residual) in numpy: one frame at
+    a time, torch's per-module overhead costs more than the arithmetic."""
+
+    def __init__(self, policy: ActorCritic) -> None:
+        def lin(m: torch.nn.Linear) -> tuple[np.ndarray, np.ndarray]:
+            return m.weight.detach().numpy().T.copy(), m.bias.detach().numpy().copy()
+
+        self.mean = policy.norm.mean.numpy().copy()
+        self.inv_std = 1.0 / np.sqrt(policy.norm.var.numpy() + 1e-8)
+        self.clip = policy.norm.clip
+        self.map_dim = policy.map_dim
+        self.encoder = lin(policy.map_encoder[0]) if policy.map_encoder is not None else None
+        self.layers = [lin(m) for m in policy.actor if isinstance(m, torch.nn.Linear)]
+        self.max_residual = policy.max_residual
+
+    def __call__(self, obs: np.ndarray) -> np.ndarray:
+        z = np.clip((obs - self.mean) * self.inv_std, -self.clip, self.clip).astype(np.float32)
+        if self.encoder is not None:
+            w, b = self.encoder
+            e = z[-self.map_dim:] @ w + b
+            z = np.concatenate([z[:-self.map_dim], e / (1.0 + np.exp(-e))])
+        for i, (w, b) in enumerate(self.layers):
+            z = z @ w + b
+            if i < len(self.layers) - 1:
+                z = z / (1.0 + np.exp(-z))  # SiLU
+        return (self.max_residual * np.clip(z, -1.0, 1.0)).astype(np.float64)
 
 
 @lru_cache(maxsize=2)
@@ -158,18 +187,17 @@ def rollout(ref: Reference, net: DynamicsNet, cfg: RecoveryConfig | None = None,
         if not fallen:
             continue
         s = max(0, t - N)
-        base = rec.a["root_pos"][s] - est_root[s]
-        for k in range(s + 1, t + 1):  # the cached estimate, placed on the recovered path
-            root = base + est_root[k]
-            pos, _ = skel.fk(ref.local_quat[k], root)
-            rec.a["root_pos"][k] = root
-            rec.a["joint_quat"][k] = ref.local_quat[k]
-            rec.a["joint_pos"][k] = pos
-            rec.a["torque"][k] = 0.0
-            rec.a["grf"][k] = 0.0
-            rec.a["grf"][k, :, 2] = ref.insole_grf[k]
-            rec.a["contact"][k] = ref.insole_contact[k]
-            rec.a["source"][k] = 1.0
+        # the cached estimate of frames s+1..t, placed on the recovered path
+        k = slice(s + 1, t + 1)
+        root = rec.a["root_pos"][s] - est_root[s] + est_root[k]
+        rec.a["root_pos"][k] = root
+        rec.a["joint_quat"][k] = ref.local_quat[k]
+        rec.a["joint_pos"][k] = skel.fk(ref.local_quat[k], root)[0]
+        rec.a["torque"][k] = 0.0
+        rec.a["grf"][k] = 0.0
+        rec.a["grf"][k, :, 2] = ref.insole_grf[k]
+        rec.a["contact"][k] = ref.insole_contact[k]
+        rec.a["source"][k] = 1.0
         qpos = hum.pose_to_qpos(ref.local_quat[t], rec.a["root_pos"][t])
         qvel = ref.est_qvel[t].copy()
         stance = ref.insole_contact[t] > 0.5

@@ -48,7 +48,7 @@ class DynamicsTrainConfig:
     ppo_epochs: int = 5
     minibatches: int = 4
     max_residual: float = 0.5
-    init_log_std: float = -1.6
+    init_log_std: float = -2.5  # residual noise std 0.5·e^-2.5 ≈ 0.04 rad: more topples PD+balance
     task_weight: float = 0.5
     amp_weight: float = 0.5
     disc_lr: float = 1e-4

@@ -55,3 +55,24 @@ def test_forced_fall_triggers_recovery_and_output_is_continuous(ref, net):
     assert step.max() < 0.08  # no jump: < 4.8 m/s between frames
     # after recovery the pelvis is back at walking height, not on the floor
     assert out["root_pos"][91:100, 2].min() > 0.6
+
+
+def test_numpy_inference_equals_the_torch_policy() -> None:
+    import torch
+
+    from services.dynamics.env import OBS_DIM
+    from services.dynamics.policy import ActorCritic
+    from services.dynamics.rollout import _NumpyActor
+    from services.dynamics.terrain import MAP_DIM
+
+    torch.manual_seed(0)
+    policy = ActorCritic(OBS_DIM, 69, (64, 32), map_dim=MAP_DIM)
+    with torch.no_grad():  # a trained-looking policy: non-trivial weights and normalisation
+        for p in policy.actor.parameters():
+            p.normal_(0.0, 0.2)
+        policy.norm.update(torch.randn(500, OBS_DIM) * 3.0 + 1.0)
+    obs = (np.random.default_rng(0).normal(size=(5, OBS_DIM)) * 3.0).astype(np.float32)
+    want = policy.mean_residual(torch.from_numpy(obs)).numpy()
+    got = np.stack([_NumpyActor(policy)(o) for o in obs])
+    np.testing.assert_allclose(got, want, atol=1e-5)
+    assert np.abs(want).max() > 0.05  # the comparison is not between zeros
