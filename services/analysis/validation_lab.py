@@ -440,7 +440,7 @@ def markdown(rows: list[Row], model_version: str = "") -> str:
         f"Pipeline stages run: {', '.join(stages) if stages else 'none'}.",
         "",
         "Each recording is imported into a session of virtual wearables "
-        "(`services/sensors/lab.py`): foot and wrist IMUs from marker segment frames "
+        "(`services/sensors/lab/`): foot and wrist IMUs from marker segment frames "
         "(free acceleration by double differentiation, 60 Hz), insoles from the force "
         "plates where a plate carries the foot and from a contact + body-weight model "
         "elsewhere. The platform then processes the session and is scored against the "

@@ -206,7 +206,7 @@ def test_real_plug_in_gait_recording():
     assert s.meta.devices["left_wrist"]["synthetic"] is False
     # joint centres against Plug-in Gait's own (femur origin = knee, tibia origin = ankle)
     rec = lab.read_c3d(REAL / "gaitalytics" / "test_small.c3d")
-    from services.sensors.lab import _Frames
+    from services.sensors.lab.session import _Frames
 
     fr = _Frames(np.arange(s.num_frames) / 60.0, np.arange(s.num_frames) / 60.0 * rec.rate)
     for j, label in ((4, "LFEO"), (5, "RFEO"), (7, "LTIO"), (8, "RTIO")):

@@ -1,0 +1,82 @@
+"""What a lab file holds once read: markers, force plates, events and the lab model's outputs,
+in our world (z up, m, N, s from the first marker frame).
+
+Units and axes: marker units from the file (mm, cm, m: UNIT_M); the vertical axis from the file
+(C3D POINT:Y_SCREEN, OpenSim: y) or, failing that, from the markers (pelvis above heels:
+readers.detect_up); the data is turned into our world (x forward, y left, z up, right-handed)
+by an axis permutation (`up_rotation`). Events are (t, side, IC / TO).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+UNIT_M = {"mm": 0.001, "cm": 0.01, "m": 1.0, "meters": 1.0, "millimeters": 0.001}
+IC, TO = 0, 1
+
+# ours (x forward, y left, z up) from a file whose vertical axis is `up`: v_ours = M · v_file.
+UP_ROTATIONS = {
+    "z": np.eye(3),
+    "y": np.array([[1.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0.0, 1.0, 0.0]]),
+    "x": np.array([[0.0, 1.0, 0.0], [0.0, 0.0, 1.0], [1.0, 0.0, 0.0]]),
+}
+
+
+class LabImportError(ValueError):
+    """A lab file that cannot be turned into a session; the message says what is wrong."""
+
+
+@dataclass
+class Plate:
+    """One force plate in our world: force on the subject (N, 3) N and CoP (N, 3) m at `rate`,
+    sample 0 at the first marker frame; corners (4, 3) m when the file gives them."""
+
+    force: np.ndarray
+    cop: np.ndarray
+    rate: float
+    corners: np.ndarray | None = None
+    name: str = ""
+
+
+@dataclass
+class LabRecording:
+    """What a lab file holds, in our world (z up, m, N, s from the first marker frame)."""
+
+    rate: float
+    markers: dict[str, np.ndarray]
+    plates: list[Plate] = field(default_factory=list)
+    events: list[tuple[float, int, int]] = field(default_factory=list)  # (t, side, IC/TO)
+    height_m: float | None = None
+    mass_kg: float | None = None
+    outputs: dict[str, np.ndarray] = field(default_factory=dict)  # lab model points (raw)
+    parameters: dict[str, float] = field(default_factory=dict)  # C3D PROCESSING values
+    moment_scale: float = 1.0  # lab moments × this = N·m/kg
+    marker_set_hint: str = ""
+    source: str = ""
+    up: str = "z"
+    t0: float = 0.0  # the first marker frame's time on the file's own clock, s
+
+    @property
+    def num_frames(self) -> int:
+        return next(iter(self.markers.values())).shape[0] if self.markers else 0
+
+
+# ---------------------------------------------------------------- axes and units
+
+
+def up_rotation(up: str) -> np.ndarray:
+    """Rotation (3, 3) taking a file's coordinates with vertical axis `up` ('x', 'y', 'z', or
+    '-x', …) to ours (z up), by an axis permutation (and a half turn for '-')."""
+    u = up.strip().lower()
+    neg = u.startswith("-")
+    u = u.lstrip("+-")
+    if u not in UP_ROTATIONS:
+        raise LabImportError(f"up axis {up!r} must be x, y or z (optionally signed)")
+    m = UP_ROTATIONS[u]
+    return np.diag([1.0, -1.0, -1.0]) @ m if neg else m
+
+
+def _to_world(x: np.ndarray, m: np.ndarray) -> np.ndarray:
+    return np.asarray(x, dtype=np.float64) @ m.T
