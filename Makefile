@@ -4,7 +4,12 @@ PY := $(VENV)/bin/python
 GRIP := $(VENV)/bin/grip
 STAMP := $(VENV)/.installed
 
-.PHONY: install test run lint format clean
+.PHONY: install test run lint format clean web web-test
+
+# the dashboard (web/): npm ci when the lock changed, a build when a source is newer than it
+WEB_SRC := $(shell find web/src web/public -type f 2>/dev/null) web/index.html \
+	web/package.json web/tsconfig.json web/vite.config.ts
+WEB_DEPS := web/node_modules/.package-lock.json
 
 $(STAMP): pyproject.toml scripts/install.sh
 	./scripts/install.sh
@@ -12,10 +17,21 @@ $(STAMP): pyproject.toml scripts/install.sh
 install:
 	./scripts/install.sh
 
-test: $(STAMP)
+$(WEB_DEPS): web/package-lock.json
+	cd web && npm ci --no-audit --no-fund
+
+web/dist/index.html: $(WEB_DEPS) $(WEB_SRC)
+	cd web && npm run build
+
+web: web/dist/index.html
+
+web-test: $(WEB_DEPS)
+	cd web && npm test
+
+test: $(STAMP) web web-test
 	$(PY) -m pytest -q tests
 
-run: $(STAMP)
+run: $(STAMP) web
 	$(GRIP) serve --with-worker
 
 lint: $(STAMP)

@@ -1,6 +1,6 @@
 # Production on one host: PostgreSQL, Redis, an S3-compatible store (MinIO), the API, workers,
 # the watchdog schedule (beat) and nginx. Start: docker compose up -d --build
-# More workers: docker compose up -d --scale worker=4
+# More workers: docker compose up -d --scale worker=4 (preview videos: --scale render-worker=N)
 # A first API key: docker compose run --rm api grip admin create-key --email you@clinic
 name: grip
 
@@ -110,7 +110,26 @@ services:
 
   worker:  # scale with --scale worker=N; one run at a time per worker process
     <<: *grip
-    command: ["grip", "worker", "--concurrency", "1", "--no-beat"]
+    command: ["grip", "worker", "--concurrency", "1", "--no-beat",
+              "--queues", "runs,maintenance"]
+    depends_on:
+      migrate:
+        condition: service_completed_successfully
+      redis:
+        condition: service_healthy
+      minio-setup:
+        condition: service_completed_successfully
+    healthcheck:
+      test: ["CMD-SHELL",
+             "celery -A workers.celery_app:app inspect ping --timeout 5 | grep -q \"@$$HOSTNAME\""]
+      interval: 30s
+      timeout: 15s
+      retries: 5
+      start_period: 60s
+
+  render-worker:  # the render stage (preview videos, offscreen on the CPU), its own queue
+    <<: *grip
+    command: ["grip", "worker", "--concurrency", "1", "--no-beat", "--queues", "render"]
     depends_on:
       migrate:
         condition: service_completed_successfully

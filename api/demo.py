@@ -97,11 +97,14 @@ def _demo(base: str, key: str, seconds: float, out: Path, timeout_s: float) -> i
             return 1
         dest = client.download(f"/runs/{final['id']}/result.npz",
                                out.resolve() / f"run-{final['id']}-result.npz")
+        video = client.download(f"/runs/{final['id']}/artifacts/preview.mp4",
+                                out.resolve() / f"run-{final['id']}-preview.mp4")
     links = final["links"]
     typer.echo(f"run {final['id']} succeeded in "
                f"{sum(final['timings'].values()):.1f} s of processing "
                f"({final['num_frames']} frames at {final['fps']:g} Hz)")
     typer.echo(f"  result archive: {dest}")
+    typer.echo(f"  preview video:  {video}")
     for name in ("self", "frames", "metrics", "result"):
         typer.echo(f"  {name:<8} {base}{links[name]}")
     return 0

@@ -6,7 +6,7 @@ import threading
 import time
 from typing import Annotated, TypeVar
 
-from fastapi import Depends, Header, HTTPException, status
+from fastapi import Depends, Header, HTTPException, Request, status
 from fastapi.concurrency import run_in_threadpool
 from sqlalchemy.orm import Session
 
@@ -19,6 +19,10 @@ from services.store.models import utcnow
 
 T = TypeVar("T")
 BEARER = {"WWW-Authenticate": "Bearer"}
+# The dashboard's media, downloads and event streams cannot send headers: for reading (GET,
+# HEAD) a key may also come as this HttpOnly, SameSite=Strict cookie (POST /auth/cookie).
+KEY_COOKIE = "grip_key"
+COOKIE_METHODS = ("GET", "HEAD")
 
 
 class _KeyCache:
@@ -64,8 +68,18 @@ def _lookup(key: str) -> Principal | None:
         return accounts.authenticate(db, key)
 
 
-async def principal(authorization: Annotated[str | None, Header()] = None) -> Principal:
-    """The caller, from `Authorization: Bearer <key>`; 401 without a valid key."""
+def _cookie_key(request: Request) -> str | None:
+    if request.method not in COOKIE_METHODS:
+        return None
+    return request.cookies.get(KEY_COOKIE) or None
+
+
+async def principal(request: Request,
+                    authorization: Annotated[str | None, Header()] = None) -> Principal:
+    """The caller, from `Authorization: Bearer <key>` (or, for GET and HEAD only, the
+    `grip_key` cookie); 401 without a valid key."""
+    if not authorization and (cookie := _cookie_key(request)):
+        authorization = f"Bearer {cookie}"
     if not authorization:
         raise HTTPException(status.HTTP_401_UNAUTHORIZED,
                             "missing credentials: send Authorization: Bearer <API key>",

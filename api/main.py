@@ -2,28 +2,34 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 from fastapi import FastAPI
 
-from api import errors, observability
-from api.routers import auth, health, runs, sessions, subjects
+from api import errors, observability, web
+from api.routers import auth, health, runs, series, sessions, subjects
 from api.schemas import API
 
 
-def create_app() -> FastAPI:
+def create_app(web_dist: Path | None = None) -> FastAPI:
+    """The API, with the dashboard from `web_dist` (default web/dist) at `/`."""
     app = FastAPI(
         title="GRIP platform API",
         version="1",
         summary="Physics-based full-body motion capture from two wrist IMUs and two insoles.",
         description="Authenticate with `Authorization: Bearer <API key>` (from `grip admin "
-                    "create-key`, or `POST /api/v1/auth/token` with email and password). "
+                    "create-key`, or `POST /api/v1/auth/token` with email and password); a "
+                    "browser may hold it in a cookie for GET requests (`POST "
+                    "/api/v1/auth/cookie`). "
                     "Every id belongs to one organization; others answer 404. Problems with a "
                     "request come back as 422 with `problems: [{field, problem}]`.",
     )
     errors.install(app)
     observability.install(app)
     app.include_router(health.router)
-    for router in (auth.router, subjects.router, sessions.router, runs.router):
+    for router in (auth.router, subjects.router, sessions.router, runs.router, series.router):
         app.include_router(router, prefix=API)
+    web.install(app, web_dist)  # last: its catch-all sees only paths nothing else answered
     return app
 
 

@@ -6,7 +6,8 @@ FROM python:3.11-slim
 ENV PYTHONDONTWRITEBYTECODE=1 PYTHONUNBUFFERED=1 PIP_NO_CACHE_DIR=1 \
     GRIP_VAR_DIR=/var/lib/grip OMP_NUM_THREADS=1
 RUN apt-get update \
- && apt-get install -y --no-install-recommends libegl1 libgl1 libgles2 ffmpeg \
+ && apt-get install -y --no-install-recommends libegl1 libegl-mesa0 libgl1-mesa-dri libgl1 \
+    libgles2 ffmpeg \
  && rm -rf /var/lib/apt/lists/* \
  && useradd --system --create-home --home-dir /home/grip grip \
  && install -d -o grip -g grip /var/lib/grip

@@ -4,7 +4,8 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
-APT_PACKAGES=(libegl1 libegl-mesa0 libgl1-mesa-dri libgles2 ffmpeg)
+# chromium: Debian's browser, for the dashboard's end-to-end tests (never a downloaded one)
+APT_PACKAGES=(libegl1 libegl-mesa0 libgl1-mesa-dri libgles2 ffmpeg chromium)
 if [ "$(id -u)" = "0" ] && command -v apt-get >/dev/null; then
   missing=()
   for p in "${APT_PACKAGES[@]}"; do
@@ -24,5 +25,14 @@ PIP=(.venv/bin/pip install -q --disable-pip-version-check)
 "${PIP[@]}" --upgrade pip setuptools wheel >/dev/null
 "${PIP[@]}" torch==2.13.0
 "${PIP[@]}" -e ".[dev]"
+
+# the dashboard's packages (web/package-lock.json), when npm is there and the lock changed
+if command -v npm >/dev/null; then
+  if [ ! web/node_modules/.package-lock.json -nt web/package-lock.json ]; then
+    (cd web && npm ci --no-audit --no-fund --loglevel=error)
+  fi
+else
+  echo "warning: npm not found; the web dashboard (web/) needs Node.js >= 20.19 and npm" >&2
+fi
 touch .venv/.installed
 echo "installed: .venv/bin/grip"

@@ -84,13 +84,18 @@ def validate(
 def process(
     session: Path = typer.Argument(..., help="session file (.npz or .csv)"),
     out: Path = typer.Option(..., help="RESULT.npz to write"),
+    video: Path = typer.Option(None, help="also render the preview video (MP4) here"),
 ) -> None:
-    """Run the whole estimation on a session and write RESULT.npz."""
+    """Run the whole estimation on a session and write RESULT.npz (and the preview video)."""
     from services.pipeline import process as run_pipeline
+    from services.pipeline import render_result
     from services.sensors.format import SessionInvalid
 
+    def show(stage: str, p: float) -> None:
+        typer.echo(f"{p:4.0%} {stage}")
+
     try:
-        result = run_pipeline(session, on_progress=lambda st, p: typer.echo(f"{p:4.0%} {st}"))
+        result = run_pipeline(session, on_progress=show)
     except SessionInvalid as e:
         typer.echo(f"{session}: {len(e.problems)} problem(s)", err=True)
         for p in e.problems:
@@ -98,6 +103,15 @@ def process(
         raise typer.Exit(2) from e
     result.save(out)
     typer.echo(f"wrote {out} ({result.arrays['root_pos'].shape[0]} frames)")
+    if video is not None:  # the render stage, after RESULT.npz is safely written
+        from services.render.gl import RenderUnavailable
+
+        try:
+            timing = render_result(result.arrays, video, on_progress=show)
+        except (ValueError, RenderUnavailable) as e:
+            typer.echo(f"error: rendering {video}: {e}", err=True)
+            raise typer.Exit(1) from e
+        typer.echo(f"wrote {video} (rendered in {timing['render']:.1f} s)")
 
 
 @train_app.command("kinematics")
@@ -188,6 +202,7 @@ def eval_dynamics(
     rows: str = typer.Option("abcd", help="rows to compute (a, b, c, d)"),
     markdown_out: Path = typer.Option(None, "--markdown", help="also write the table here"),
     workers: int = typer.Option(2, help="processes"),
+    record: bool = typer.Option(False, help="store the figures in the weights manifest"),
 ) -> None:
     """The DynamicsNet evaluation table: kinematic baseline, PD, policy, policy w/o insoles."""
     from services.dynamics.evaluate import Models, evaluate, markdown
@@ -201,6 +216,10 @@ def eval_dynamics(
                     pd_only=DynamicsNet.load(_weights("dynamics.pt"), zero_residual=True))
     table = evaluate(sorted(data.glob("*.npz")), models, rows, workers)
     md = markdown(table)
+    if record:
+        from services.weights.manifest import update_entry
+
+        update_entry(_weights(""), "dynamics", {"evaluation": {"data": str(data), **table}})
     if markdown_out:
         markdown_out.write_text(md + "\n")
     typer.echo(json.dumps(table, indent=2) if as_json else md)
@@ -232,9 +251,11 @@ def bench_kinematics(weights: Path = typer.Option(None)) -> None:
 def _register_extensions() -> None:
     from services.cli_analysis import register as register_analysis
     from services.cli_platform import register as register_platform
+    from services.cli_render import register as register_render
 
     register_analysis(app)
     register_platform(app)
+    register_render(app)
 
 
 _register_extensions()

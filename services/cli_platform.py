@@ -151,11 +151,18 @@ def worker(
     concurrency: int = typer.Option(1, help="processes (each runs one run at a time)"),
     beat: bool = typer.Option(True, help="also run the watchdog schedule (one per deployment)"),
     loglevel: str = typer.Option("info"),
+    queues: str = typer.Option("runs,render,maintenance",
+                               help="what it takes tasks from: runs (processing), render "
+                                    "(preview videos), maintenance (the watchdog)"),
 ) -> None:
     """Run a Celery worker (torch at one thread per process, models loaded once each)."""
     from workers.launch import run_worker
 
-    run_worker(concurrency=concurrency, beat=beat, loglevel=loglevel)
+    roles = tuple(q.strip() for q in queues.split(",") if q.strip())
+    try:
+        run_worker(concurrency=concurrency, beat=beat, loglevel=loglevel, roles=roles)
+    except ValueError as e:
+        raise _fail(str(e), 2) from e
 
 
 def demo(

@@ -3,11 +3,14 @@
 The CLI (`grip process`) and the Celery worker both call `process`. Each stage is a function of
 the `Context` built so far; `STAGES` lists them in order. A new stage is a module in services/
 and one entry here.
+
+The last stage, render, draws the preview video from the finished results. `process` runs it
+only when given a video path (`grip process --video`); the platform runs it as its own task on
+the stored RESULT instead (`render_result`), on a queue of its own.
 """
 
 from __future__ import annotations
 
-import functools
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -31,6 +34,7 @@ class Context:
     """What the stages have produced so far."""
 
     session_path: Path
+    video_path: Path | None = None  # where the render stage writes the preview MP4
     session: Any = None
     kinematics: Any = None
     arrays: dict[str, np.ndarray] = field(default_factory=dict)
@@ -105,12 +109,25 @@ def _analysis(ctx: Context, progress: StageProgress) -> None:
     ctx.metrics["gait"] = analyse(ctx.arrays, ctx.session.meta.subject)
 
 
+def _render(ctx: Context, progress: StageProgress) -> None:
+    from services.render import render_video
+    from services.settings import get_settings
+
+    if ctx.video_path is None:
+        raise ValueError("the render stage needs a video path")
+    seconds = get_settings().render_seconds
+    render_video(ctx.arrays, ctx.video_path, seconds=seconds if seconds > 0 else None,
+                 progress=progress)
+
+
 STAGES: list[tuple[str, Callable[[Context, StageProgress], None]]] = [
     ("validate", _validate),
     ("kinematics", _kinematics),
     ("dynamics", _dynamics),
     ("analysis", _analysis),
+    ("render", _render),
 ]
+RENDER_STAGE = "render"
 
 
 def _report(on_progress: Progress | None, name: str, index: int, count: int,
@@ -133,29 +150,72 @@ def stage_names() -> list[str]:
     return [name for name, _ in STAGES]
 
 
-def process(session_path: Path, on_progress: Progress | None = None,
-            cancelled: Callable[[], bool] | None = None) -> PipelineResult:
-    """Run every stage on a session file; reports (stage, progress 0–1) as it goes.
+def stage_start(name: str) -> float:
+    """The overall progress (0–1) at which stage `name` starts."""
+    return stage_names().index(name) / len(STAGES)
 
-    Raises services.sensors.format.SessionInvalid for bad input and PipelineCancelled when
-    `cancelled()` turns true between stages.
-    """
-    from services.settings import get_settings
-    from services.weights.manifest import model_version
 
-    ctx = Context(session_path=Path(session_path))
+def _stage_progress(on_progress: Progress | None, cancelled: Callable[[], bool] | None,
+                    name: str, index: int, count: int) -> StageProgress:
+    """A stage's progress callback; it also stops the stage once `cancelled()` is true (the
+    stages that report as they go are stopped within, the others at their end)."""
+    def report(fraction: float) -> None:
+        if cancelled is not None and cancelled():
+            raise PipelineCancelled(f"cancelled in stage {name}")
+        _report(on_progress, name, index, count, fraction)
+
+    return report
+
+
+def _run_stages(ctx: Context, names: list[str], on_progress: Progress | None,
+                cancelled: Callable[[], bool] | None) -> dict[str, float]:
+    """Run the stages `names` (in STAGES order) on `ctx`; returns their wall times, s.
+
+    Progress is overall: stage i of STAGES spans i/n … (i+1)/n, whichever stages run here;
+    ("done", 1.0) is reported once the last stage has run."""
     timings: dict[str, float] = {}
     n = len(STAGES)
     for i, (name, fn) in enumerate(STAGES):
+        if name not in names:
+            continue
         if cancelled is not None and cancelled():
             raise PipelineCancelled(f"cancelled before stage {name}")
         if on_progress:
             on_progress(name, i / n)
         t = time.perf_counter()
-        fn(ctx, functools.partial(_report, on_progress, name, i, n))
+        fn(ctx, _stage_progress(on_progress, cancelled, name, i, n))
         timings[name] = round(time.perf_counter() - t, 4)
-    if on_progress:
+    if on_progress and STAGES[-1][0] in names:
         on_progress("done", 1.0)
+    return timings
+
+
+def process(session_path: Path, on_progress: Progress | None = None,
+            cancelled: Callable[[], bool] | None = None,
+            video: Path | None = None) -> PipelineResult:
+    """Run the stages on a session file; reports (stage, overall progress 0–1) as it goes.
+
+    The render stage runs only when `video` is given (the preview MP4 is written there);
+    without it the run ends after analysis at progress (n − 1)/n, and the platform renders the
+    stored result later with `render_result`. Raises services.sensors.format.SessionInvalid for
+    bad input and PipelineCancelled when `cancelled()` turns true.
+    """
+    from services.settings import get_settings
+    from services.weights.manifest import model_version
+
+    ctx = Context(session_path=Path(session_path), video_path=video)
+    names = [n for n in stage_names() if video is not None or n != RENDER_STAGE]
+    timings = _run_stages(ctx, names, on_progress, cancelled)
     ctx.metrics["timings_s"] = timings
     return PipelineResult(arrays=ctx.arrays, metrics=ctx.metrics, timings=timings,
                           model_version=model_version(get_settings().weights_dir))
+
+
+def render_result(arrays: dict[str, np.ndarray], video: Path,
+                  on_progress: Progress | None = None,
+                  cancelled: Callable[[], bool] | None = None) -> dict[str, float]:
+    """The render stage alone, on a finished run's result arrays (RESULT.npz contents): writes
+    the preview MP4 to `video`; reports overall progress from (n − 1)/n to ("done", 1.0).
+    Returns the stage timing {"render": s}. Raises PipelineCancelled when cancelled."""
+    ctx = Context(session_path=Path(), video_path=Path(video), arrays=dict(arrays))
+    return _run_stages(ctx, [RENDER_STAGE], on_progress, cancelled)

@@ -34,7 +34,9 @@ class Settings(BaseSettings):
     blob_url: str = ""  # file:///abs/dir or s3://bucket[/prefix]
     s3_endpoint_url: str = ""  # MinIO or another S3-compatible store; AWS_* for credentials
     queue: str = "grip.runs"
+    render_queue: str = "grip.render"  # the render stage's tasks (preview videos)
     maintenance_queue: str = "grip.maintenance"
+    render_seconds: float = 60.0  # preview video length: the first N s (0: the whole session)
 
     # API
     host: str = "127.0.0.1"

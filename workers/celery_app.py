@@ -1,6 +1,6 @@
 """The Celery application: broker from settings (GRIP_BROKER_URL, else the embedded broker),
-reliable delivery (late acks, prefetch 1, requeue when a worker process dies), and the
-watchdog on a beat schedule."""
+reliable delivery (late acks, prefetch 1, requeue when a worker process dies), the render
+stage on a queue of its own, and the watchdog on a beat schedule."""
 
 from __future__ import annotations
 
@@ -12,7 +12,10 @@ from services.settings import get_settings
 from workers import embedded_broker
 
 PROCESS_TASK = "grip.process_run"
+RENDER_TASK = "grip.render_run"
 WATCHDOG_TASK = "grip.watchdog"
+RENDER_STAGE = "render"  # services.pipeline.RENDER_STAGE (not imported here: no torch in the
+# worker's parent process)
 TIME_LIMIT_GRACE_S = 30.0
 
 
@@ -31,7 +34,8 @@ def make_app() -> Celery:
         task_reject_on_worker_lost=True,  # a killed worker process → the run is redelivered
         worker_prefetch_multiplier=1,
         task_default_queue=s.queue,
-        task_routes={WATCHDOG_TASK: {"queue": s.maintenance_queue}},
+        task_routes={WATCHDOG_TASK: {"queue": s.maintenance_queue},
+                     RENDER_TASK: {"queue": s.render_queue}},
         task_serializer="json",
         accept_content=["json"],
         broker_connection_retry_on_startup=True,
@@ -55,6 +59,14 @@ def enqueue_run(run_id: int, task_id: str, budget_s: float) -> None:
     app.send_task(PROCESS_TASK, args=[run_id], task_id=task_id,
                   queue=get_settings().queue, soft_time_limit=budget_s,
                   time_limit=budget_s + TIME_LIMIT_GRACE_S)
+
+
+def enqueue_stage(run_id: int, stage: str, budget_s: float) -> None:
+    """Send a handed-off run to the queue of its stage (the render stage: the render queue)."""
+    if stage != RENDER_STAGE:
+        raise ValueError(f"stage {stage!r} does not run as a task of its own")
+    app.send_task(RENDER_TASK, args=[run_id], queue=get_settings().render_queue,
+                  soft_time_limit=budget_s, time_limit=budget_s + TIME_LIMIT_GRACE_S)
 
 
 def broker_ready(timeout_s: float = 2.0) -> None:

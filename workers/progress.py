@@ -26,7 +26,7 @@ class RunTracker:
         self.heartbeat_s = heartbeat_s
         self.stage: str | None = None
         self.progress_value = 0.0
-        self.timings: dict[str, float] = {}
+        self.timings: dict[str, float] = dict(claim.timings)  # a handed-off run's earlier stages
         self._stage_started = time.perf_counter()
         self._last_write = 0.0
         self._last_check = 0.0

@@ -1,5 +1,6 @@
-"""Celery tasks: process a run (retried with backoff on transient errors only) and the
-watchdog. Each worker process sets torch to one thread and loads the models once."""
+"""Celery tasks: process a run, render a processed run's preview video (its own queue; both
+retried with backoff on transient errors only) and the watchdog. Each worker process sets
+torch to one thread and loads the models once; the renderer is made on its first video."""
 
 from __future__ import annotations
 
@@ -7,6 +8,7 @@ import contextlib
 import logging
 import os
 import random
+from collections.abc import Callable
 from typing import Any
 
 from celery.signals import worker_process_init
@@ -14,8 +16,16 @@ from celery.signals import worker_process_init
 from services.settings import get_settings
 from services.store import runs
 from services.store.db import dispose_all, transaction
-from workers.celery_app import PROCESS_TASK, WATCHDOG_TASK, app, enqueue_run
-from workers.execute import TransientFailure, execute, give_up
+from workers.celery_app import (
+    PROCESS_TASK,
+    RENDER_STAGE,
+    RENDER_TASK,
+    WATCHDOG_TASK,
+    app,
+    enqueue_run,
+    enqueue_stage,
+)
+from workers.execute import Report, TransientFailure, execute, execute_render, give_up
 
 log = logging.getLogger(__name__)
 
@@ -61,32 +71,49 @@ def backoff_s(retries: int) -> float:
     return base * random.uniform(0.8, 1.2)
 
 
-@app.task(name=PROCESS_TASK, bind=True, acks_late=True, reject_on_worker_lost=True)
-def process_run(self: Any, run_id: int) -> str:
-    """Process run `run_id`; returns its end state."""
+def _with_retries(task: Any, run_id: int, run: Callable[[int], Report]) -> str:
+    """`run(run_id)`, retried with backoff on transient errors, then given up on."""
     try:
-        report = execute(run_id)
+        report = run(run_id)
     except TransientFailure as e:
-        if self.request.retries >= get_settings().task_retries:
+        if task.request.retries >= get_settings().task_retries:
             give_up(run_id, str(e))
             return "failed"
-        raise self.retry(exc=e.cause, countdown=backoff_s(self.request.retries),
+        raise task.retry(exc=e.cause, countdown=backoff_s(task.request.retries),
                          max_retries=get_settings().task_retries) from e
     log.info("run %s: %s %s", run_id, report.status, report.detail)
     return report.status
 
 
+@app.task(name=PROCESS_TASK, bind=True, acks_late=True, reject_on_worker_lost=True)
+def process_run(self: Any, run_id: int) -> str:
+    """Process run `run_id` up to its render stage; returns the state it left it in."""
+    return _with_retries(self, run_id, execute)
+
+
+@app.task(name=RENDER_TASK, bind=True, acks_late=True, reject_on_worker_lost=True)
+def render_run(self: Any, run_id: int) -> str:
+    """Render the preview video of processed run `run_id` and finish it; returns its state."""
+    return _with_retries(self, run_id, execute_render)
+
+
 @app.task(name=WATCHDOG_TASK)
 def watchdog() -> dict[str, list[int]]:
-    """Fail runs past their deadline; requeue runs whose worker went silent."""
+    """Fail runs past their deadline; requeue runs whose worker went silent (to the render
+    queue when it was rendering)."""
     s = get_settings()
     with transaction() as db:
         swept = runs.sweep(db, heartbeat_timeout_s=s.heartbeat_timeout_s,
-                           max_attempts=s.max_attempts)
-        budgets = {run_id: db.get(runs.Run, run_id).budget_s for run_id, _ in swept.requeue}
+                           max_attempts=s.max_attempts, handed_off_stages=(RENDER_STAGE,))
+        budgets = {run_id: db.get(runs.Run, run_id).budget_s
+                   for run_id, _ in swept.requeue + swept.handed_off}
     for run_id, task_id in swept.requeue:
         enqueue_run(run_id, task_id, budgets[run_id])
-    if swept.requeue or swept.failed:
-        log.warning("watchdog: requeued %s, failed %s", [r for r, _ in swept.requeue],
+    for run_id, stage in swept.handed_off:
+        enqueue_stage(run_id, stage, budgets[run_id])
+    if swept.requeue or swept.failed or swept.handed_off:
+        log.warning("watchdog: requeued %s, handed off again %s, failed %s",
+                    [r for r, _ in swept.requeue], [r for r, _ in swept.handed_off],
                     swept.failed)
-    return {"requeued": [r for r, _ in swept.requeue], "failed": swept.failed}
+    return {"requeued": [r for r, _ in swept.requeue], "failed": swept.failed,
+            "handed_off": [r for r, _ in swept.handed_off]}

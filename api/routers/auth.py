@@ -3,16 +3,17 @@
 from __future__ import annotations
 
 from datetime import timedelta
+from typing import Annotated
 
-from fastapi import APIRouter, HTTPException, status
+from fastapi import APIRouter, Header, HTTPException, Request, Response, status
 from sqlalchemy import select
 
-from api.deps import KEY_CACHE, Admin, Caller
-from api.schemas import KeyIn, KeyOut, NewKeyOut, TokenIn, UserIn, UserOut
+from api.deps import KEY_CACHE, KEY_COOKIE, Admin, Caller
+from api.schemas import API, KeyIn, KeyOut, NewKeyOut, TokenIn, UserIn, UserOut
 from services.settings import get_settings
 from services.store import accounts
 from services.store.db import reading, transaction
-from services.store.models import ApiKey, KeyKind, User
+from services.store.models import ApiKey, KeyKind, User, utcnow
 
 router = APIRouter(tags=["auth"])
 
@@ -28,6 +29,31 @@ def sign_in(body: TokenIn) -> NewKeyOut:
         key, row = got
         return NewKeyOut(key=key, **KeyOut.model_validate(row, from_attributes=True)
                          .model_dump())
+
+
+@router.post("/auth/cookie", status_code=204)
+def set_key_cookie(who: Caller, request: Request,
+                   authorization: Annotated[str, Header()]) -> Response:
+    """Keep the bearer key of this request in an HttpOnly, SameSite=Strict cookie under
+    /api/v1, for what a browser fetches without headers (video, downloads, event streams).
+    The cookie is honoured for GET and HEAD only; it lasts as long as the key (a sign-in
+    token) or the browser session (an API key)."""
+    key = authorization.partition(" ")[2].strip()
+    max_age = (max(0, int((who.expires_at - utcnow()).total_seconds()))
+               if who.expires_at is not None else None)
+    out = Response(status_code=204)
+    out.set_cookie(KEY_COOKIE, key, max_age=max_age, path=API, httponly=True,
+                   samesite="strict", secure=request.url.scheme == "https")
+    return out
+
+
+@router.delete("/auth/cookie", status_code=204)
+def clear_key_cookie(request: Request) -> Response:
+    """Remove the key cookie (signing out of the browser; the key itself stays valid)."""
+    out = Response(status_code=204)
+    out.delete_cookie(KEY_COOKIE, path=API, httponly=True, samesite="strict",
+                      secure=request.url.scheme == "https")
+    return out
 
 
 @router.get("/me", response_model=UserOut)

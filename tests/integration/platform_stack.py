@@ -173,6 +173,7 @@ def production(base: Path) -> Stack:
     env = stack_env(base, {"GRIP_DATABASE_URL": db_url, "GRIP_BROKER_URL": REDIS,
                       "GRIP_BLOB_URL": blob_root.as_uri(),
                       "GRIP_QUEUE": f"grip-it-{tag}.runs",
+                      "GRIP_RENDER_QUEUE": f"grip-it-{tag}.render",
                       "GRIP_MAINTENANCE_QUEUE": f"grip-it-{tag}.maintenance"})
     return Stack("production", base, env, env["GRIP_API_URL"], db_url, blob_root, schema)
 
@@ -207,7 +208,8 @@ def drop(stack: Stack) -> None:
         import redis
 
         r = redis.Redis.from_url(REDIS)
-        for q in (stack.env["GRIP_QUEUE"], stack.env["GRIP_MAINTENANCE_QUEUE"]):
+        for q in (stack.env["GRIP_QUEUE"], stack.env["GRIP_RENDER_QUEUE"],
+                  stack.env["GRIP_MAINTENANCE_QUEUE"]):
             for k in r.scan_iter(f"*{q}*"):
                 r.delete(k)
         r.close()

@@ -10,6 +10,7 @@ import pytest
 from platform_stack import Stack, free_port, needs_weights
 from sqlalchemy import select
 
+from services.render.encode import probe
 from services.store.db import reading
 from services.store.migrate import head_revision, pending_differences
 from services.store.models import ApiKey
@@ -21,10 +22,10 @@ def test_platform_commands_are_registered_in_grip() -> None:
     from services.cli import app
 
     commands = {c.name or c.callback.__name__ for c in app.registered_commands}
-    assert {"serve", "worker", "demo"} <= commands
+    assert {"serve", "worker", "demo", "render"} <= commands
     groups = {g.name: g.typer_instance for g in app.registered_groups}
     assert {"db", "admin", "bench"} <= set(groups)
-    assert "api" in {c.name for c in groups["bench"].registered_commands}
+    assert {"api", "render"} <= {c.name for c in groups["bench"].registered_commands}
 
 
 def test_db_upgrade_migrates_to_the_models(stack: Stack) -> None:
@@ -55,6 +56,9 @@ def test_demo_uploads_follows_and_saves_the_result(stack: Stack, tmp_path: Path)
     assert len(saved) == 1 and str(saved[0]) in done.stdout
     with np.load(io.BytesIO(saved[0].read_bytes())) as z:
         assert z["joint_quat"].shape == (600, 24, 4)
+    videos = list(tmp_path.glob("run-*-preview.mp4"))
+    assert len(videos) == 1 and str(videos[0]) in done.stdout
+    assert probe(videos[0]).frames == 300  # the 10 s example at 30 fps
     # without a key: a temporary one in the stack's database, revoked afterwards
     again = stack.cli("demo", "--out", str(tmp_path), timeout=300)
     assert again.returncode == 0 and "new" in again.stdout  # demo@localhost's organization

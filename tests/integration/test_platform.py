@@ -13,6 +13,7 @@ from platform_stack import Processed, Stack, needs_weights
 
 from api.client import ApiError
 from services.pipeline import stage_names
+from services.render.encode import probe
 from services.settings import Settings
 from services.store.db import reading
 from services.store.frames import CHUNK_FRAMES
@@ -93,8 +94,23 @@ def test_results_readable_through_every_endpoint(stack: Stack, processed: Proces
         assert metrics["metrics"]["session"]["frames"] == 600
         assert set(metrics["timings"]) == set(stage_names())
         arts = c.get(f"/runs/{rid}/artifacts")
-        assert [a["name"] for a in arts] == ["result.npz"]
+        assert [a["name"] for a in arts] == ["result.npz", "preview.mp4"]
         assert arts[0]["size_bytes"] == len(whole.content)
+        assert arts[0]["kind"] == "result" and arts[1]["kind"] == "video"
+
+        # the preview video: an H.264 MP4 of the first 10 s, served with range requests
+        video = c.http.get(arts[1]["url"])
+        assert video.status_code == 200 and video.headers["content-type"] == "video/mp4"
+        assert video.headers["accept-ranges"] == "bytes"
+        assert len(video.content) == arts[1]["size_bytes"] > 10_000
+        head = c.http.get(arts[1]["url"], headers={"Range": "bytes=0-1023"})
+        assert head.status_code == 206 and head.content == video.content[:1024]
+        assert head.content[4:8] == b"ftyp"
+        path = stack.base / f"run-{rid}-preview.mp4"
+        path.write_bytes(video.content)
+        p = probe(path)
+        assert (p.codec, p.pix_fmt, p.width, p.height) == ("h264", "yuv420p", 640, 360)
+        assert p.frames == 300 and p.fps == pytest.approx(30.0) and p.faststart
 
         original = c.http.get(f"/api/v1/sessions/{sid}/file").content
         assert hashlib.sha256(original).hexdigest() == processed.session["sha256"]

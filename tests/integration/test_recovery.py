@@ -32,16 +32,54 @@ def _poll(c, run_id: int, until: Callable[[dict], bool], timeout: float = 60.0) 
     raise AssertionError(f"run {run_id} never reached the state; last {run}")
 
 
+def _run_row_free(stack: Stack, run_id: int) -> bool:
+    """True when no open transaction holds the run's row (SQLite: the write lock), so that a
+    worker stopped now does not block the API's writes until it is continued."""
+    if stack.mode == "embedded":
+        import sqlite3
+
+        conn = sqlite3.connect(stack.db_url.removeprefix("sqlite:///"), timeout=0.3,
+                               isolation_level=None)
+        try:
+            conn.execute("BEGIN IMMEDIATE")
+            conn.execute("ROLLBACK")
+            return True
+        except sqlite3.OperationalError:
+            return False
+        finally:
+            conn.close()
+    import psycopg
+
+    with psycopg.connect(stack.db_url) as conn:
+        conn.execute("SET lock_timeout = '300ms'")
+        try:
+            conn.execute("SELECT id FROM runs WHERE id = %s FOR UPDATE", (run_id,))
+            return True
+        except psycopg.errors.LockNotAvailable:
+            return False
+        finally:
+            conn.rollback()
+
+
 def _frozen_mid_run(stack: Stack, c, session_id: int, tries: int = 6) -> tuple[dict, int]:  # noqa: ANN001
-    """A new run of the session, its worker process stopped (SIGSTOP) while it is running.
-    Runs of a 10 s session are short, so a try that finished before the stop is repeated."""
+    """A new run of the session, its worker process stopped (SIGSTOP) while it is running,
+    outside a database write. Runs of a 10 s session are short, so a try that finished
+    before the stop is repeated."""
     for _ in range(tries):
         run = c.post(f"/sessions/{session_id}/runs")
         run = _poll(c, run["id"], lambda r: r["status"] != "queued")
         if run["status"] != "running":
             continue
         pid = pid_of(run["worker_host"])
-        os.kill(pid, signal.SIGSTOP)
+        for _ in range(20):  # stopped inside a write transaction: let it finish, stop again
+            os.kill(pid, signal.SIGSTOP)
+            if _run_row_free(stack, run["id"]):
+                break
+            os.kill(pid, signal.SIGCONT)
+            time.sleep(0.02)
+        else:
+            os.kill(pid, signal.SIGCONT)
+            continue
         run = c.get(f"/runs/{run['id']}")
         if run["status"] == "running":
             return run, pid
@@ -103,6 +141,30 @@ def test_sigkilled_worker_process_is_redelivered_without_duplicates(
     chunks = _frames(stack, run["id"])
     assert sorted(ch.chunk_index for ch in chunks) == list(range(math.ceil(600 / CHUNK_FRAMES)))
     assert sum(ch.num_frames for ch in chunks) == 600
+
+
+def test_worker_killed_while_rendering_is_redelivered_once(stack: Stack,
+                                                           processed: Processed) -> None:
+    """SIGKILL the worker process in the render stage: the render task is redelivered, the
+    new pool process takes the run over and finishes it with one video, no duplicates."""
+    with stack.client() as c:
+        for _ in range(4):
+            run = c.post(f"/sessions/{processed.session['id']}/runs")
+            run = _poll(c, run["id"], lambda r: r["status"] not in ("queued", "running") or (
+                r["stage"] == "render" and r["worker_host"] is not None), timeout=120)
+            if run["status"] == "running":
+                break
+        else:
+            raise AssertionError("no run was caught rendering")
+        os.kill(pid_of(run["worker_host"]), signal.SIGKILL)
+        final = c.wait(run["id"], timeout=120)
+        assert final["status"] == "succeeded", (final, stack.log_tail())
+        assert final["attempt"] == 2 and final["worker_host"] != run["worker_host"]
+        arts = c.get(f"/runs/{run['id']}/artifacts")
+        assert sorted(a["name"] for a in arts) == ["preview.mp4", "result.npz"]
+        video = c.http.get(f"/api/v1/runs/{run['id']}/artifacts/preview.mp4")
+        assert video.status_code == 200 and len(video.content) == arts[1]["size_bytes"]
+    assert sum(ch.num_frames for ch in _frames(stack, run["id"])) == 600
 
 
 def test_lost_worker_is_detected_by_the_watchdog(stack: Stack, processed: Processed) -> None:

@@ -1,10 +1,12 @@
 """What a worker does with one run, in-process on a private embedded database: transient
 errors requeue (and retry with backoff, then give up), other errors fail the run readably,
-cancelled runs are skipped."""
+cancelled runs are skipped; processing hands the run to the render stage, whose task renders
+the stored result once, however often it is delivered."""
 
 from __future__ import annotations
 
 from collections.abc import Iterator
+from datetime import timedelta
 from pathlib import Path
 
 import pytest
@@ -16,7 +18,9 @@ from services.store import accounts, runs, uploads
 from services.store.blobs import BlobStoreUnavailable, open_blob_store
 from services.store.db import dispose_all, reading, transaction
 from services.store.migrate import upgrade
-from services.store.models import Run
+from services.store.models import Artifact, Run, RunFrames, RunMetrics, utcnow
+
+queued_stages: list[tuple[int, str]] = []  # (run id, stage) handed to a stage's queue
 
 
 @pytest.fixture
@@ -28,6 +32,11 @@ def run_id(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> Iterator[int]:
     get_settings.cache_clear()
     dispose_all()
     upgrade()
+    from workers import execute
+
+    queued_stages.clear()  # the broker is not running here: record what would be queued
+    monkeypatch.setattr(execute, "enqueue_stage", lambda rid, stage, budget: queued_stages.append(
+        (rid, stage)))
     with transaction() as db:
         user = accounts.get_or_create_user(db, "w@x.test", "worker-tests")
         org, uid = user.organization_id, user.id
@@ -134,7 +143,7 @@ def test_a_run_held_by_a_live_worker_is_left_alone(run_id: int,
     with transaction() as db:  # its heartbeat is fresh: busy
         assert isinstance(runs.claim(db, run_id, "here:2", 30), runs.Busy)
     report = execute.execute(run_id)  # waits out the timeout, then takes the run over
-    assert report.status in ("succeeded", "failed")
+    assert report.status in ("handed off", "failed")
     assert _run(run_id).attempt == 2
 
 
@@ -149,3 +158,105 @@ def test_a_run_that_keeps_killing_its_worker_fails_instead_of_looping(run_id: in
     run = _run(run_id)
     assert run.status == "failed" and run.attempt == 3
     assert "lost in stage dynamics at 40% on each of 3 attempts" in run.error
+
+
+def _artifacts(run_id: int) -> list[Artifact]:
+    with reading() as db:
+        return list(db.query(Artifact).filter(Artifact.run_id == run_id).order_by(Artifact.id))
+
+
+def test_processing_hands_off_and_the_render_task_finishes_the_run_once(run_id: int) -> None:
+    from services.pipeline import stage_names, stage_start
+    from services.render.encode import probe
+    from workers import execute
+
+    report = execute.execute(run_id)
+    assert report.status == "handed off" and queued_stages == [(run_id, "render")]
+    run = _run(run_id)
+    assert (run.status, run.stage, run.worker_host) == ("running", "render", None)
+    assert run.progress == pytest.approx(stage_start("render")) and "render" not in run.timings
+    assert [a.name for a in _artifacts(run_id)] == ["result.npz"]
+    # a redelivered processing task does not process again: it queues the render stage again
+    assert execute.execute(run_id).status == "handed off"
+    assert queued_stages[-1] == (run_id, "render")
+    assert _run(run_id).attempt == 1
+
+    assert execute.execute_render(run_id).status == "succeeded"
+    run = _run(run_id)
+    assert run.status == "succeeded" and run.progress == 1.0 and run.stage is None
+    assert set(run.timings) == set(stage_names()) and run.attempt == 1
+    arts = _artifacts(run_id)
+    assert [(a.name, a.kind, a.content_type) for a in arts] == [
+        ("result.npz", "result", "application/octet-stream"),
+        ("preview.mp4", "video", "video/mp4")]
+    blobs = open_blob_store()
+    assert blobs.size(arts[1].blob_key) == arts[1].size_bytes
+    with blobs.local_path(arts[1].blob_key, suffix=".mp4") as path:
+        p = probe(path)
+    assert (p.codec, p.pix_fmt, p.frames) == ("h264", "yuv420p", 60)  # the 2 s session
+    with reading() as db:
+        assert db.get(RunMetrics, run_id).metrics["timings_s"]["render"] > 0
+    # a redelivered render task finds the run finished: nothing is rendered or added again
+    assert execute.execute_render(run_id).status == "skipped"
+    assert [a.id for a in _artifacts(run_id)] == [a.id for a in arts]
+
+
+def test_a_render_failure_fails_the_run_readably(run_id: int,
+                                                 monkeypatch: pytest.MonkeyPatch) -> None:
+    from services import pipeline
+    from workers import execute
+
+    def broken(arrays, video, on_progress=None, cancelled=None):  # noqa: ANN001, ANN202
+        on_progress("render", 0.85)
+        raise RuntimeError("no EGL display")
+
+    assert execute.execute(run_id).status == "handed off"
+    monkeypatch.setattr(pipeline, "render_result", broken)
+    assert execute.execute_render(run_id).status == "failed"
+    run = _run(run_id)
+    assert run.status == "failed" and run.finished_at is not None
+    assert run.error == "processing failed in stage render: RuntimeError: no EGL display"
+    assert "kinematics" in run.timings  # the earlier stages' timings are kept
+
+
+def test_a_run_cancelled_while_waiting_to_render_leaves_nothing(run_id: int) -> None:
+    from workers import execute
+
+    assert execute.execute(run_id).status == "handed off"
+    with transaction() as db:
+        assert runs.cancel(db, db.get(Run, run_id))
+    assert execute.execute_render(run_id).status == "skipped"
+    assert _artifacts(run_id) == []
+    with reading() as db:
+        assert db.query(RunFrames).filter(RunFrames.run_id == run_id).count() == 0
+        assert db.get(RunMetrics, run_id) is None
+    assert open_blob_store().keys(f"orgs/{_run(run_id).organization_id}/runs/{run_id}/") == []
+    assert _run(run_id).status == "cancelled"
+
+
+def test_the_watchdog_hands_a_silent_render_back_to_its_queue(run_id: int) -> None:
+    from workers import execute
+
+    assert execute.execute(run_id).status == "handed off"
+    now = utcnow()
+    with transaction() as db:  # waiting for a render worker, long silent: left to its deadline
+        db.get(Run, run_id).heartbeat_at = now - timedelta(seconds=600)
+        swept = runs.sweep(db, heartbeat_timeout_s=30, max_attempts=3, now=now,
+                           handed_off_stages=("render",))
+        assert (swept.requeue, swept.handed_off, swept.failed) == ([], [], [])
+    with transaction() as db:  # a render worker took it, then went silent
+        got = runs.claim(db, run_id, "render-host:1", 30, stage="render")
+        assert isinstance(got, runs.Claim) and got.attempt == 1
+        db.get(Run, run_id).heartbeat_at = now - timedelta(seconds=60)
+    with transaction() as db:
+        swept = runs.sweep(db, heartbeat_timeout_s=30, max_attempts=3, now=now,
+                           handed_off_stages=("render",))
+        assert swept.handed_off == [(run_id, "render")] and swept.requeue == []
+        run = db.get(Run, run_id)
+        assert (run.status, run.stage, run.worker_host, run.attempt) == (
+            "running", "render", None, 2)
+        assert "went silent in stage render" in run.error
+    with transaction() as db:  # the silent worker's writes are refused now
+        assert not runs.heartbeat(db, got, "render", 0.9)
+    assert execute.execute_render(run_id).status == "succeeded"
+    assert _run(run_id).attempt == 2

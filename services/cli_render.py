@@ -1,0 +1,71 @@
+"""CLI commands for the preview video: `grip render`, `grip bench render`. `register(app)` adds
+them to the `grip` Typer app."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import typer
+
+
+def _fail(message: str) -> typer.Exit:
+    typer.echo(f"error: {message}", err=True)
+    return typer.Exit(2)
+
+
+def render(
+    result: Path = typer.Argument(..., help="RESULT.npz from `grip process`"),
+    out: Path = typer.Option(..., help="MP4 to write"),
+    seconds: float = typer.Option(60.0, help="length of the preview: the first N seconds"),
+    full: bool = typer.Option(False, "--full", help="the whole session instead"),
+) -> None:
+    """Render the preview video of a RESULT (640×360, 30 fps, H.264) offscreen on the CPU."""
+    from services.cli_analysis import load_result
+    from services.render import render_video
+    from services.render.gl import RenderUnavailable
+
+    if not full and not seconds > 0:
+        raise _fail(f"--seconds {seconds}: must be positive (or use --full)")
+    try:
+        arrays = load_result(result)
+        info = render_video(arrays, out, seconds=None if full else seconds)
+    except ValueError as e:
+        raise _fail(str(e)) from e
+    except RenderUnavailable as e:
+        typer.echo(f"error: {e}", err=True)
+        raise typer.Exit(1) from e
+    typer.echo(f"wrote {out} ({info.frames} frames, {info.seconds:.1f} s, "
+               f"{info.size_bytes / 1e6:.2f} MB) in {info.wall_s:.1f} s "
+               f"({info.frames / info.wall_s:.0f} frames/s, start-up included)")
+
+
+def bench_render(
+    seconds: float = typer.Option(6.0, min=1.0, help="length of the benchmark video"),
+    as_json: bool = typer.Option(False, "--json"),
+) -> None:
+    """Preview rendering speed at 640×360 on the CPU: render alone, and render + encode."""
+    from services.render.bench import bench, limits
+
+    r = bench(seconds)
+    if as_json:
+        typer.echo(json.dumps(r | {"limits": limits(r)}, indent=2))
+        return
+    typer.echo(f"render {r['width']}×{r['height']} on {r['gl_renderer']} "
+               f"({r['cpus']} CPUs, load average {r['load_average_before']} before), "
+               f"{r['frames']} frames:")
+    typer.echo(f"  render alone:     {r['render_fps']:6.1f} frames/s")
+    typer.echo(f"  render + encode:  {r['render_encode_fps']:6.1f} frames/s "
+               f"(encode alone {r['encode_fps']:.0f} frames/s)")
+    typer.echo(f"  target 60 frames/s: {'met' if r['render_encode_fps'] >= 60 else 'not met'}")
+    typer.echo(f"  limits: {limits(r)}")
+
+
+def register(app: typer.Typer) -> None:
+    """Add `render` and `bench render` to `app`."""
+    app.command("render")(render)
+    bench = next((g.typer_instance for g in app.registered_groups if g.name == "bench"), None)
+    if bench is None:
+        bench = typer.Typer(help="Benchmarks (they measure and print).", no_args_is_help=True)
+        app.add_typer(bench, name="bench")
+    bench.command("render")(bench_render)

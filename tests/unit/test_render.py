@@ -1,0 +1,211 @@
+"""The preview video: an MP4 of the right format, read back, whose pixels show the humanoid,
+the contact highlight, the recovery tint, the GRF arrows and a camera that follows."""
+
+from __future__ import annotations
+
+import os
+import time
+from pathlib import Path
+
+import imageio_ffmpeg
+import numpy as np
+import pytest
+
+from services.render import render_video
+from services.render.encode import probe
+from services.render.result import render_input
+from services.render.scene import ARROW, CONTACT
+from services.render.synthetic import walking_result
+
+SECONDS = 6.0
+RECOVERED = (2.0, 3.0)  # s flagged as fall recovery
+NO_CONTACT = (4.0, 4.5)  # s with both feet's contact cleared
+W, H = 640, 360
+
+
+@pytest.fixture(scope="module")
+def result() -> dict[str, np.ndarray]:
+    arrays = walking_result(SECONDS, recovered=RECOVERED)
+    a, b = (int(t * 60) for t in NO_CONTACT)
+    arrays["contact"][a:b] = 0.0
+    return arrays
+
+
+@pytest.fixture(scope="module")
+def video(result: dict[str, np.ndarray], tmp_path_factory: pytest.TempPathFactory) -> Path:
+    out = tmp_path_factory.mktemp("render") / "preview.mp4"
+    info = render_video(result, out, seconds=None)
+    assert info.frames == int(SECONDS * 30) and out.stat().st_size == info.size_bytes
+    return out
+
+
+@pytest.fixture(scope="module")
+def decoded(video: Path) -> np.ndarray:
+    gen = imageio_ffmpeg.read_frames(str(video))
+    meta = next(gen)
+    assert tuple(meta["size"]) == (W, H)
+    return np.stack([np.frombuffer(f, np.uint8).reshape(H, W, 3) for f in gen])
+
+
+def _frame(decoded: np.ndarray, t: float) -> np.ndarray:
+    return decoded[int(round(t * 30))].astype(np.int16)
+
+
+def _body_mask(frame: np.ndarray) -> np.ndarray:
+    """Saturated pixels (the humanoid, feet and arrows; floor, grid and sky are grey), with
+    the overlay bands at the top and bottom left out."""
+    sat = frame.max(axis=-1) - frame.min(axis=-1) > 60
+    sat[:40] = False
+    sat[-40:] = False
+    return sat
+
+
+def _near(frame: np.ndarray, colour: tuple[float, float, float], tol: int = 45) -> int:
+    target = np.round(255 * np.asarray(colour)).astype(np.int16)
+    return int((np.abs(frame - target).max(axis=-1) < tol).sum())
+
+
+def test_the_mp4_is_h264_yuv420p_faststart_640x360_30fps(video: Path) -> None:
+    p = probe(video)
+    assert (p.codec, p.pix_fmt, p.width, p.height) == ("h264", "yuv420p", W, H)
+    assert p.fps == pytest.approx(30.0) and p.frames == int(SECONDS * 30)
+    assert p.duration_s == pytest.approx(SECONDS, abs=0.05)
+    assert p.faststart  # moov before mdat: plays while it downloads
+
+
+def test_the_first_n_seconds(result: dict[str, np.ndarray], tmp_path: Path) -> None:
+    out = tmp_path / "short.mp4"
+    info = render_video(result, out, seconds=2.0)
+    assert info.frames == 60 and probe(out).frames == 60
+    longer = render_video(result, tmp_path / "capped.mp4", seconds=600.0)  # capped at the end
+    assert longer.frames == int(SECONDS * 30)
+
+
+def test_the_humanoid_is_drawn_and_the_camera_follows_it(result: dict[str, np.ndarray],
+                                                         decoded: np.ndarray) -> None:
+    walked = np.linalg.norm(result["root_pos"][-1, :2] - result["root_pos"][0, :2])
+    assert walked > 4.0  # metres: the subject crosses many grid cells
+    for t in (0.3, 1.5, 3.5, 5.8):
+        mask = _body_mask(_frame(decoded, t))
+        assert 1500 < mask.sum() < 0.25 * W * H, (t, mask.sum())
+        ys, xs = np.nonzero(mask)
+        assert abs(xs.mean() - W / 2) < 0.12 * W, (t, xs.mean())  # near the centre
+        assert abs(ys.mean() - H / 2) < 0.2 * H, (t, ys.mean())
+    blank = _body_mask(np.full((H, W, 3), 200, np.int16))
+    assert blank.sum() == 0
+
+
+def test_recovered_frames_are_tinted(decoded: np.ndarray) -> None:
+    sky = (slice(45, 90), slice(200, 440))  # background above the subject, below the overlay
+    warmth = {t: float((_frame(decoded, t)[sky][..., 0] - _frame(decoded, t)[sky][..., 2]).mean())
+              for t in (1.5, 2.5, 3.5)}
+    assert warmth[2.5] > warmth[1.5] + 30 and warmth[2.5] > warmth[3.5] + 30, warmth
+
+
+def test_a_foot_in_contact_shows_the_highlight(result: dict[str, np.ndarray],
+                                               decoded: np.ndarray) -> None:
+    for t in (1.0, 1.5, 3.5, 5.0):
+        assert result["contact"][int(t * 60)].any()
+        assert _near(_frame(decoded, t), CONTACT) > 40, t
+    assert not result["contact"][int(4.25 * 60)].any()
+    assert _near(_frame(decoded, 4.25), CONTACT) < 5
+
+
+def test_grf_arrows_are_drawn_where_there_is_force(result: dict[str, np.ndarray],
+                                                   decoded: np.ndarray) -> None:
+    assert _near(_frame(decoded, 1.5), ARROW, tol=50) > 100
+    quiet = dict(result)
+    quiet["grf"] = np.zeros_like(result["grf"])
+    # no force, no arrow: the same frame rendered without GRF (uncompressed frames)
+    from services.render.video import frames, plan
+
+    p = plan(quiet, 2.0)
+    frame = [f for k, f in enumerate(frames(p)) if k == 45][0].astype(np.int16)
+    assert _near(frame, ARROW, tol=50) < 5
+
+
+def test_the_time_overlay_changes_with_time(decoded: np.ndarray) -> None:
+    box = (slice(5, 35), slice(5, 130))
+    a, b = _frame(decoded, 1.0)[box], _frame(decoded, 4.0)[box]
+    assert (a.min(axis=-1) > 230).mean() > 0.3 and (a.max(axis=-1) < 90).sum() > 30  # text
+    assert np.abs(a - b).max() > 100  # other digits
+
+
+def test_bad_results_are_named(result: dict[str, np.ndarray]) -> None:
+    with pytest.raises(ValueError, match="joint_pos"):
+        render_input({k: v for k, v in result.items() if k != "joint_pos"})
+    bad = dict(result, grf=result["grf"][:, :1])
+    with pytest.raises(ValueError, match=r"grf has shape \(360, 1, 3\); expected 360×2×3"):
+        render_input(bad)
+    nan = dict(result, joint_quat=result["joint_quat"].copy())
+    nan["joint_quat"][7, 3, 0] = np.nan
+    with pytest.raises(ValueError, match="joint_quat has non-finite values in 1 frame"):
+        render_input(nan)
+    with pytest.raises(ValueError, match="seconds"):
+        render_video(result, Path("unused.mp4"), seconds=0.0)
+
+
+def test_frames_are_subsampled_from_60_hz(result: dict[str, np.ndarray]) -> None:
+    inp = render_input(result)
+    assert inp.frame_indices(1.0, 30.0).tolist() == list(range(0, 60, 2))
+    assert len(inp.frame_indices(None, 30.0)) == int(SECONDS * 30)
+
+
+def test_render_stage_reports_progress_and_honours_cancel(result: dict[str, np.ndarray],
+                                                          tmp_path: Path) -> None:
+    from services.pipeline import PipelineCancelled, render_result, stage_start
+
+    seen: list[tuple[str, float]] = []
+    timing = render_result(result, tmp_path / "v.mp4", on_progress=lambda s, p: seen.append(
+        (s, p)))
+    assert set(timing) == {"render"} and timing["render"] > 0
+    assert seen[0] == ("render", stage_start("render")) and seen[-1] == ("done", 1.0)
+    assert [p for _, p in seen] == sorted(p for _, p in seen)
+    calls = {"n": 0}
+
+    def cancelled() -> bool:
+        calls["n"] += 1
+        return calls["n"] > 2  # after the stage has started
+
+    with pytest.raises(PipelineCancelled):
+        render_result(result, tmp_path / "c.mp4", cancelled=cancelled)
+    assert not (tmp_path / "c.mp4").exists()
+    assert [p.name for p in tmp_path.iterdir()] == ["v.mp4"]  # no partial file either
+
+
+def test_a_forked_child_refuses_to_render_instead_of_hanging(video: Path) -> None:
+    """This process has rendered (the fixtures): its forked child must fail fast."""
+    from services.render.gl import RenderUnavailable, offscreen_renderer
+
+    pid = os.fork()
+    if pid == 0:  # the child: exit 3 on the clear error, 4 on anything else
+        code = 4
+        try:
+            offscreen_renderer(W, H)
+        except RenderUnavailable:
+            code = 3
+        finally:
+            os._exit(code)
+    deadline = time.monotonic() + 30
+    while time.monotonic() < deadline:
+        done, status = os.waitpid(pid, os.WNOHANG)
+        if done:
+            assert os.waitstatus_to_exitcode(status) == 3
+            return
+        time.sleep(0.05)
+    os.kill(pid, 9)
+    os.waitpid(pid, 0)
+    pytest.fail("the forked child hung")
+
+
+def test_frames_are_the_same_however_the_video_is_chunked(result: dict[str, np.ndarray],
+                                                          monkeypatch: pytest.MonkeyPatch
+                                                          ) -> None:
+    from services.render import video
+
+    p = video.plan(result, 1.0)
+    whole = np.stack(list(video.frames(p)))
+    monkeypatch.setattr(video, "CHUNK_FRAMES", 7)
+    chunked = np.stack(list(video.frames(p)))
+    assert whole.shape == (30, H, W, 3) and np.array_equal(whole, chunked)
+    assert not np.array_equal(whole[0], whole[-1])  # the subject moved
