@@ -102,12 +102,15 @@ def evaluate_session(path: Path, models: Models, rows: str = "abcd") -> dict[str
 def evaluate(files: list[Path], models: Models, rows: str = "abcd", workers: int = 2
              ) -> dict[str, dict[str, float]]:
     """Means over sequences of every column, per row (drift over sequences ≥ 10 s)."""
+    import multiprocessing as mp
     from concurrent.futures import ProcessPoolExecutor
 
     if not files:
         raise ValueError("no session files to evaluate")
     if workers > 1:
-        with ProcessPoolExecutor(workers) as pool:
+        # forkserver: a child forked from a process whose torch thread pools are running
+        # deadlocks in its first torch call
+        with ProcessPoolExecutor(workers, mp_context=mp.get_context("forkserver")) as pool:
             per = list(pool.map(evaluate_session, files, [models] * len(files),
                                 [rows] * len(files)))
     else:
