@@ -137,8 +137,10 @@ def bench_api(api_url: str | None, key: str | None, session_seconds: float, rate
             for k, v in up.items():
                 if k.endswith("_s"):
                     typer.echo(f"  {k:<28}{v:8.2f} s")
-            typer.echo(f"  upload → succeeded {up['total_s']:.2f} s "
-                       f"(target ≤ {TARGET_UPLOAD_S:g} s without video)")
+            without = up["total_s"] - up.get("stage_render_s", 0.0)
+            typer.echo(f"  upload → succeeded {up['total_s']:.2f} s with the preview video, "
+                       f"{without:.2f} s without it (target ≤ {TARGET_UPLOAD_S:g} s without "
+                       "video)")
             rid, sid = up["run_id"], up["session_id"]
             paths = [f"/api/v1/runs/{rid}", "/api/v1/sessions?limit=20",
                      f"/api/v1/runs/{rid}/frames?start=0&stop=60",

@@ -227,8 +227,16 @@ def test_upload_progress_reaches_done_live(page, run_page) -> None:
     page.get_by_role("heading", name="Gait metrics").wait_for()
     table = page.get_by_test_id("metrics-table")
     table.wait_for()
-    speed = table.get_by_role("row").filter(has_text="Walking speed")
-    assert re.search(r"\d\.\d\d", speed.inner_text()), speed.inner_text()
+    speed = table.get_by_role("row").filter(has_text="Walking speed").inner_text()
+    # the table shows the API's figures: the walking speed to 2 decimals, or "–" where the
+    # analysis found no complete stride
+    base = run_page["url"].rsplit("/runs/", 1)[0]
+    gait = page.request.get(f"{base}/api/v1/runs/{run_page['id']}/metrics").json()
+    want = gait["metrics"]["gait"].get("speed_mps")
+    if want is None:
+        assert "–" in speed, speed
+    else:
+        assert f"{want:.2f}" in speed, (speed, want)
     _shot(page, "04-run-1280", full_page=True)
     page.get_by_role("link", name="Sessions", exact=True).click()
     row = page.locator("tr", has_text="E2E-001")
