@@ -196,6 +196,15 @@ def bench_api(
         duration=duration)
 
 
+def bench_group(app: typer.Typer) -> typer.Typer:
+    """The app's `bench` command group (created when the app has none yet)."""
+    bench = next((g.typer_instance for g in app.registered_groups if g.name == "bench"), None)
+    if bench is None:
+        bench = typer.Typer(help="Benchmarks (they measure and print).", no_args_is_help=True)
+        app.add_typer(bench, name="bench")
+    return bench
+
+
 def register(app: typer.Typer) -> None:
     """Add the platform commands to the `grip` Typer app."""
     app.add_typer(db_app, name="db")
@@ -203,11 +212,7 @@ def register(app: typer.Typer) -> None:
     app.command("serve")(serve)
     app.command("worker")(worker)
     app.command("demo")(demo)
-    bench = next((g.typer_instance for g in app.registered_groups if g.name == "bench"), None)
-    if bench is None:
-        bench = typer.Typer(help="Benchmarks (they measure and print).", no_args_is_help=True)
-        app.add_typer(bench, name="bench")
-    bench.command("api")(bench_api)
+    bench_group(app).command("api")(bench_api)
 
 
 def _standalone() -> typer.Typer:

@@ -64,8 +64,6 @@ def bench_render(
 def register(app: typer.Typer) -> None:
     """Add `render` and `bench render` to `app`."""
     app.command("render")(render)
-    bench = next((g.typer_instance for g in app.registered_groups if g.name == "bench"), None)
-    if bench is None:
-        bench = typer.Typer(help="Benchmarks (they measure and print).", no_args_is_help=True)
-        app.add_typer(bench, name="bench")
-    bench.command("render")(bench_render)
+    from services.cli_platform import bench_group
+
+    bench_group(app).command("render")(bench_render)
