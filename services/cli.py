@@ -146,12 +146,21 @@ def train_dynamics(
     max_iterations: int = typer.Option(0, help="stop after this many PPO iterations (0: none)"),
     kinematics: Path = typer.Option(None, help="frozen KinematicsNet (default: shipped)"),
     seed: int = typer.Option(0),
+    init_from: Path = typer.Option(None, help="warm start a fresh run from this DynamicsNet "
+                                              "file (policy, normaliser, discriminator)"),
+    target_kl: float = typer.Option(0.01, help="PPO step-size target (approx KL)"),
+    lr: float = typer.Option(1e-4, help="initial learning rate (adapted towards target_kl); "
+                                        "a warm start wants the lr its source ended at"),
+    velocity_lead: bool = typer.Option(True, help="base targets lead by (kd / kp) · the "
+                                                  "estimate's joint rates (off: run 1)"),
 ) -> None:
     """Train DynamicsNet with PPO + AMP on vectorised MuJoCo environments; resumable."""
     from services.dynamics.train import DynamicsTrainConfig, train
 
     cfg = DynamicsTrainConfig(sequences=sequences, envs=envs, workers=workers, horizon=horizon,
-                              minutes=minutes, max_iterations=max_iterations, seed=seed)
+                              minutes=minutes, max_iterations=max_iterations, seed=seed,
+                              init_from=str(init_from or ""), target_kl=target_kl, lr=lr,
+                              velocity_lead=velocity_lead)
     summary = train(data, out, cfg, kinematics or _weights("kinematics.pt"),
                     manifest_name=None if out.parent.resolve() != _weights("").resolve()
                     else out.stem)

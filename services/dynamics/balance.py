@@ -31,6 +31,7 @@ from services.dynamics.reference import Reference
 __all__ = ["BalanceAssist", "BalanceGains"]
 
 HIP_JOINTS = (1, 2)  # SMPL left_hip, right_hip
+_RIDGE = 1e-6 * np.eye(6)  # regularises the contact wrench's normal equations
 
 
 @dataclass(frozen=True)
@@ -87,14 +88,16 @@ class BalanceAssist:
         # Weight support: a desired generalised force on the root (its bias, and a correction
         # of its position relative to the stance feet), produced by ground wrenches on the
         # stance feet: W = Σ Aᵢ λᵢ by weighted least squares, then kept physical.
-        root = d.xpos[self._root]
-        e = np.zeros(3)
-        for i in stance:
-            e += (d.xpos[self._feet[i]] - root) - ref.joint_rel[t, FOOT_JOINTS[i]]
-        e /= len(stance)
-        acc = g.pos_kp * e + g.pos_kd * (ref.key_vel[t, 0] - d.qvel[hum.QVEL_ROOT_LIN])
-        mujoco.mj_fullM(m, d, self._M)
-        W = self._bias[:6] + self._M[:6, :3] @ acc
+        W = self._bias[:6].copy()
+        if g.pos_kp or g.pos_kd:  # (off by default: the mass matrix costs a fifth of a step)
+            root = d.xpos[self._root]
+            e = np.zeros(3)
+            for i in stance:
+                e += (d.xpos[self._feet[i]] - root) - ref.joint_rel[t, FOOT_JOINTS[i]]
+            e /= len(stance)
+            acc = g.pos_kp * e + g.pos_kd * (ref.key_vel[t, 0] - d.qvel[hum.QVEL_ROOT_LIN])
+            mujoco.mj_fullM(m, d, self._M)
+            W += self._M[:6, :3] @ acc
         blocks, jac = [], []
         for i in stance:
             mujoco.mj_jacBody(m, d, self._jacp, self._jacr, self._feet[i])
@@ -103,7 +106,7 @@ class BalanceAssist:
             blocks.append(J[:, :6].T)  # (6, 6): the root rows of Jᵀ
         A = np.hstack(blocks)
         Wt = np.repeat(share, 6)
-        lam = Wt * (A.T @ np.linalg.solve((A * Wt) @ A.T + 1e-6 * np.eye(6), W))
+        lam = Wt * (A.T @ np.linalg.solve((A * Wt) @ A.T + _RIDGE, W))
         for k, J in enumerate(jac):
             f, mom = lam[6 * k:6 * k + 3].copy(), lam[6 * k + 3:6 * k + 6].copy()
             f[2] = max(f[2], 0.0)

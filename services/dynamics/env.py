@@ -158,6 +158,7 @@ class HumanoidEnv:
         self._state: SimState | None = None
         self._warn0 = 0
         self.balance = BalanceAssist(self.model, self.data, self.spec.kp)
+        self._lead_ratio = self.spec.kd / self.spec.kp  # s, per actuator
         mujoco.mj_forward(self.model, self.data)
         self._finish(1)
 
@@ -251,12 +252,22 @@ class HumanoidEnv:
 
     # -- step --------------------------------------------------------------------------------
 
-    def base_targets(self, ref: Reference, t: int, balance: bool) -> np.ndarray:
+    def base_targets(self, ref: Reference, t: int, balance: bool,
+                     lead: bool = False) -> np.ndarray:
         """The targets (69,) the policy's residual is added to for the step reaching frame t:
-        the estimate's hinge angles, plus the balance feedforward (balance.py) if asked."""
-        if not balance:
-            return ref.targets[t]
-        return ref.targets[t] + self.balance.offsets(ref, t, self.sim_state().foot_contact)
+        the estimate's hinge angles, plus the balance feedforward (balance.py) if asked, plus
+        the velocity lead if asked.
+
+        The lead (kd / kp) · θ̇*, θ̇* the estimate's causal target rate, turns the actuators'
+        τ = kp (θ* − θ) − kd θ̇ into kp (θ* − θ) + kd (θ̇* − θ̇): without it the damping brakes
+        every moving joint (measured, walking from reference-state init: the pelvis 0.2 m/s
+        slower than the reference within 10 frames, which the policy cannot see to correct)."""
+        out = ref.targets[t]
+        if lead:
+            out = out + self._lead_ratio * ref.target_rates[t]
+        if balance:
+            out = out + self.balance.offsets(ref, t, self.sim_state().foot_contact)
+        return out
 
     def step(self, targets: np.ndarray) -> StepResult:
         """Run one control step towards hinge targets (69,) rad, actuator (SMPL hinge) order;
@@ -449,6 +460,7 @@ class TrackingConfig:
     min_root_height: float = FALL_ROOT_HEIGHT_M
     power_weight: float = POWER_WEIGHT
     balance: bool = True  # the residual acts around the balance feedforward (balance.py)
+    velocity_lead: bool = False  # the base targets lead by (kd / kp) · θ̇* (base_targets)
 
     def __post_init__(self) -> None:
         if self.episode_frames < 1:
@@ -461,7 +473,8 @@ class TrackingEnv:
     reset() → obs; step(action) → (obs, reward, terminated, truncated, info). The action is
     the residual (69,) rad added to the base targets of the frame being reached
     (`HumanoidEnv.base_targets`: the estimate's hinge angles, plus the balance feedforward
-    when `config.balance`; ActorCritic.residual gives it). reward = PHC imitation reward −
+    when `config.balance` and the velocity lead when `config.velocity_lead`;
+    ActorCritic.residual gives it). reward = PHC imitation reward −
     power_weight · power; the AMP reward is the trainer's (from `amp_features(info)`). info
     holds per step: imitation, power, reward_task, frame, ref (index) and the amp_* inputs of
     the new state.
@@ -530,7 +543,7 @@ class TrackingEnv:
                              "hinge target residuals in rad")
         ref, env, cfg = self.ref, self.env, self.config
         t = self.frame + 1
-        res = env.step(env.base_targets(ref, t, cfg.balance) + action)
+        res = env.step(env.base_targets(ref, t, cfg.balance, cfg.velocity_lead) + action)
         self.frame, self.steps = t, self.steps + 1
         sim = res.state
         truth = ref.truth_frame(t)

@@ -289,6 +289,17 @@ class Reference:
         return _frozen(hinge_angles(self.local_quat))
 
     @cached_property
+    def target_rates(self) -> np.ndarray:
+        """Hinge target rates (T, 69) rad/s by causal differences of `targets` over two frames,
+        (θ_t − θ_{t−2}) · fps / 2 (one frame at t = 1, zero at t = 0): frame t needs only the
+        estimate up to t."""
+        th = np.unwrap(self.targets, axis=0)
+        rate = np.zeros_like(th)
+        rate[1] = (th[1] - th[0]) * self.fps
+        rate[2:] = (th[2:] - th[:-2]) * (0.5 * self.fps)
+        return _frozen(rate)
+
+    @cached_property
     def est_ang_vel(self) -> np.ndarray:
         """Angular velocities (T, 24, 3) of the estimate's global rotations, rad/s."""
         return _frozen(rot.angular_velocity(self.global_quat, self.fps))

@@ -46,18 +46,20 @@ class DynamicsNet:
     """The trained policy and discriminator; `zero_residual` gives plain PD tracking."""
 
     def __init__(self, policy: ActorCritic, disc: Discriminator, zero_residual: bool = False,
-                 name: str = "", balance: bool = False) -> None:
+                 name: str = "", balance: bool = False, velocity_lead: bool = False) -> None:
         self.policy, self.disc = policy.eval(), disc.eval()
         self.zero_residual = zero_residual
         self.name = name
-        self.balance = balance  # residual around the balance feedforward (as trained)
+        # the base the residual acts around (as trained): HumanoidEnv.base_targets
+        self.balance = balance
+        self.velocity_lead = velocity_lead
         self._mlp = _NumpyActor(policy)
 
     @classmethod
     def load(cls, path: Path, zero_residual: bool = False,
              balance: bool | None = None) -> DynamicsNet:
-        """The checkpoint at path; `balance` None: as it was trained (plain PD tracking when
-        zero_residual)."""
+        """The checkpoint at path; `balance` None: as it was trained. zero_residual gives plain
+        PD tracking (no velocity lead; no balance feedforward unless `balance`)."""
         if not path.exists():
             raise FileNotFoundError(f"DynamicsNet weights not found at {path}; run "
                                     "`grip train dynamics` or check GRIP_WEIGHTS_DIR")
@@ -70,10 +72,13 @@ class DynamicsNet:
         policy.load_state_dict(ck["policy"])
         disc = Discriminator(tuple(ck["disc_config"]["hidden"]))
         disc.load_state_dict(ck["disc"])
-        trained = bool(ck.get("controller", {}).get("balance", False))
+        controller = ck.get("controller", {})
+        trained = bool(controller.get("balance", False))
         if balance is None:
             balance = trained and not zero_residual
-        return cls(policy, disc, zero_residual, name=path.name, balance=balance)
+        lead = bool(controller.get("velocity_lead", False)) and not zero_residual
+        return cls(policy, disc, zero_residual, name=path.name, balance=balance,
+                   velocity_lead=lead)
 
     @torch.no_grad()
     def residual(self, obs: np.ndarray) -> np.ndarray:
@@ -130,23 +135,36 @@ def _window(inputs: list[dict[str, np.ndarray]]) -> np.ndarray:
 
 
 class _Recorder:
-    """Result arrays of a rollout, filled frame by frame."""
+    """Result arrays of a rollout, filled frame by frame; the simulated frames' local
+    rotations are converted from their qpos in one batch by `finish`."""
 
     def __init__(self, T: int) -> None:
         self.a = {"root_pos": np.zeros((T, 3)), "joint_quat": np.zeros((T, 24, 4)),
                   "joint_pos": np.zeros((T, 24, 3)), "torque": np.zeros((T, 23, 3)),
                   "grf": np.zeros((T, 2, 3)), "contact": np.zeros((T, 2)),
                   "source": np.zeros(T)}
+        self.qpos = np.zeros((T, hum.NQ))
+        self.from_sim = np.zeros(T, dtype=bool)  # joint_quat still to come from qpos
 
     def simulated(self, t: int, s: SimState) -> None:
-        local, root = hum.qpos_to_pose(s.qpos)
-        self.a["root_pos"][t] = root
-        self.a["joint_quat"][t] = local
+        self.qpos[t] = s.qpos
+        self.from_sim[t] = True
+        self.a["root_pos"][t] = s.qpos[hum.QPOS_ROOT_POS]
         self.a["joint_pos"][t] = s.body_pos
         self.a["torque"][t] = s.torque.reshape(23, 3)
         self.a["grf"][t] = s.foot_force
         self.a["contact"][t] = s.foot_contact
         self.a["source"][t] = 0.0
+
+    def recovered(self, k: slice) -> None:
+        """Frames k hold the cached estimate (their arrays are written by the caller)."""
+        self.from_sim[k] = False
+        self.a["source"][k] = 1.0
+
+    def finish(self) -> dict[str, np.ndarray]:
+        if self.from_sim.any():
+            self.a["joint_quat"][self.from_sim] = hum.qpos_to_pose(self.qpos[self.from_sim])[0]
+        return self.a
 
 
 def rollout(ref: Reference, net: DynamicsNet, cfg: RecoveryConfig | None = None,
@@ -173,7 +191,8 @@ def rollout(ref: Reference, net: DynamicsNet, cfg: RecoveryConfig | None = None,
         if progress is not None and t % N == 0:
             progress(t / T)
         obs = env.observation(ref, t)
-        res = env.step(env.base_targets(ref, t, net.balance) + net.residual(obs))
+        res = env.step(env.base_targets(ref, t, net.balance, net.velocity_lead)
+                       + net.residual(obs))
         state = res.state
         if force_fall_at is not None and t == force_fall_at:
             q = state.qpos.copy()
@@ -197,7 +216,7 @@ def rollout(ref: Reference, net: DynamicsNet, cfg: RecoveryConfig | None = None,
         rec.a["grf"][k] = 0.0
         rec.a["grf"][k, :, 2] = ref.insole_grf[k]
         rec.a["contact"][k] = ref.insole_contact[k]
-        rec.a["source"][k] = 1.0
+        rec.recovered(k)
         qpos = hum.pose_to_qpos(ref.local_quat[t], rec.a["root_pos"][t])
         qvel = ref.est_qvel[t].copy()
         stance = ref.insole_contact[t] > 0.5
@@ -212,6 +231,6 @@ def rollout(ref: Reference, net: DynamicsNet, cfg: RecoveryConfig | None = None,
         rec.a["root_pos"][t] = qpos[:3]
         rec.a["joint_pos"][t] = state.body_pos
         recent = [{k: np.array(v) for k, v in state.amp_inputs().items()}] * WINDOW
-    out = {k: v.astype(np.float32) for k, v in rec.a.items()}
+    out = {k: v.astype(np.float32) for k, v in rec.finish().items()}
     out["fps"] = np.array(ref.fps)
     return out

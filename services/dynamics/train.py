@@ -56,6 +56,12 @@ class DynamicsTrainConfig:
     disc_batch: int = 256
     disc_updates: int = 2
     episode_frames: int = 300
+    # termination: a fall (pelvis below min_root_height) or any body farther than fall_distance
+    # from the truth. PHC's 0.5 m assumes the policy sees its reference exactly; here the
+    # estimate drifts from the truth unobservably, and inference never stops a drifting
+    # humanoid, so the policy has to learn to stay up in drifted states too.
+    fall_distance: float = 1.0
+    min_root_height: float = 0.5
     # PHC uses 0.0005; PD tracking of the noisy estimate here draws ~2 kW, where 0.0005 would
     # outweigh the whole imitation reward, so the penalty is scaled to ~0.2 of it.
     power_weight: float = 0.0001
@@ -67,11 +73,15 @@ class DynamicsTrainConfig:
     update_threads: int = 1
     max_iterations: int = 0  # 0: until the time budget is spent
     balance: bool = True  # residual around the balance feedforward (balance.py)
+    velocity_lead: bool = True  # base targets lead by (kd / kp) · θ̇* (env.base_targets)
     # KL-adaptive step size: lr ÷ 1.5 when an update's approx KL exceeds 2 × target, × 1.5
     # below target / 2, within [lr_min, lr_max]
     target_kl: float = 0.01
     lr_min: float = 1e-5
     lr_max: float = 5e-4
+    # warm start (a fresh run only): the policy, its observation normaliser and the
+    # discriminator from this DynamicsNet file; its training time counts in the total
+    init_from: str = ""
 
 
 def build_references(data: Path, limit: int, kinematics_weights: Path) -> list[Reference]:
@@ -118,6 +128,28 @@ class RealMotion:
         return np.stack(out)
 
 
+def _warm_start(path: Path, model: ActorCritic, disc: Discriminator) -> dict:
+    """Load a DynamicsNet file's policy and discriminator into the fresh networks; returns
+    what the manifest records of it (file, sha256, its own training time)."""
+    if not path.exists():
+        raise FileNotFoundError(f"init_from: {path} does not exist")
+    ck = torch.load(path, map_location="cpu", weights_only=False)
+    if ck.get("kind") != "dynamics":
+        raise ValueError(f"init_from: {path} is not a DynamicsNet file")
+    mismatch = sorted(k for k in ("obs_dim", "act_dim", "hidden", "max_residual", "map_dim")
+                      if ck["policy_config"].get(k) != model.config.get(k))
+    if mismatch or ck["disc_config"] != disc.config:
+        raise ValueError(f"init_from: {path} has other network shapes "
+                         f"({', '.join(mismatch) or 'discriminator'})")
+    model.load_state_dict(ck["policy"])
+    disc.load_state_dict(ck["disc"])
+    prior = ck.get("train", {})
+    total = prior.get("total_training_min", prior.get("wall_time_min", 0.0))
+    return {"file": str(path), "sha256": file_sha256(path),
+            "iterations": prior.get("iterations"), "samples": prior.get("samples"),
+            "controller": ck.get("controller", {}), "total_training_min": total}
+
+
 def adapt_lr(opt: torch.optim.Optimizer, approx_kl: float, cfg: DynamicsTrainConfig) -> float:
     """KL-adaptive step size (see DynamicsTrainConfig.target_kl); returns the new lr."""
     for g in opt.param_groups:
@@ -142,8 +174,9 @@ def train(data: Path, out: Path, cfg: DynamicsTrainConfig, kinematics_weights: P
     refs = build_references(data, cfg.sequences, kinematics_weights)
     real = RealMotion(refs, np.random.default_rng(cfg.seed + 1))
     tcfg = TrackingConfig(episode_frames=cfg.episode_frames, angle_noise=cfg.angle_noise,
+                          fall_distance=cfg.fall_distance, min_root_height=cfg.min_root_height,
                           vel_noise=cfg.vel_noise, power_weight=cfg.power_weight,
-                          balance=cfg.balance)
+                          balance=cfg.balance, velocity_lead=cfg.velocity_lead)
     factory = functools.partial(_subset_env, refs=refs, envs=cfg.envs, seed=cfg.seed,
                                 config=tcfg)
     venv = VecEnv(factory, cfg.envs, num_workers=cfg.workers)
@@ -158,10 +191,11 @@ def train(data: Path, out: Path, cfg: DynamicsTrainConfig, kinematics_weights: P
     it, samples, elapsed = 0, 0, 0.0
     rec: dict = {}
     ckpt = out.with_suffix(".ckpt")
+    warm = _warm_start(Path(cfg.init_from), model, disc) if cfg.init_from else None
     log_path = out.with_suffix(".log.csv")
     out.parent.mkdir(parents=True, exist_ok=True)
     if ckpt.exists():
-        c = torch.load(ckpt, weights_only=False)
+        c = torch.load(ckpt, weights_only=False)  # resuming: the warm start is in it already
         check_resumable(c["config"], asdict(cfg), RESUMABLE_OVERRIDES, ckpt)
         model.load_state_dict(c["model"])
         disc.load_state_dict(c["disc"])
@@ -297,11 +331,14 @@ def train(data: Path, out: Path, cfg: DynamicsTrainConfig, kinematics_weights: P
         "iterations": it,
         "samples": samples,
         "wall_time_min": round(elapsed / 60, 2),
+        "warm_start": warm,
+        "total_training_min": round(elapsed / 60 + (warm or {}).get("total_training_min", 0.0),
+                                    2),
         "machine": f"{platform.machine()}, {cfg.workers} env workers",
         "last_log": {k: rec.get(k) for k in fields},
     }
     save_atomic({"kind": "dynamics", "policy_config": model.config,
-                 "controller": {"balance": cfg.balance},
+                 "controller": {"balance": cfg.balance, "velocity_lead": cfg.velocity_lead},
                  "disc_config": disc.config, "policy": model.state_dict(),
                  "disc": disc.state_dict(), "train": summary}, out)
     summary["sha256"] = file_sha256(out)

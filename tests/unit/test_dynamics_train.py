@@ -44,3 +44,26 @@ def test_tiny_training_run_resumes(synth_dir, tiny_kinematics, tmp_path):
     with pytest.raises(ValueError, match="other settings"):
         train(synth_dir, out, DynamicsTrainConfig(**{**cfg.__dict__, "lr": 1.0}),
               tiny_kinematics, progress=False, manifest_name=None)
+
+
+def test_warm_start_begins_from_the_source_policy(synth_dir, tiny_kinematics, tmp_path):
+    cfg = DynamicsTrainConfig(sequences=2, envs=2, workers=0, horizon=8, max_iterations=1,
+                              hidden=(32,), disc_batch=16)
+    src = tmp_path / "src.pt"
+    train(synth_dir, src, cfg, tiny_kinematics, progress=False, manifest_name=None)
+    # no time budget: the output is the warm start itself, and it records its source
+    warm = tmp_path / "warm.pt"
+    s = train(synth_dir, warm, DynamicsTrainConfig(**{**cfg.__dict__, "init_from": str(src),
+                                                      "minutes": 0.0}),
+              tiny_kinematics, progress=False, manifest_name=None)
+    a, b = DynamicsNet.load(src), DynamicsNet.load(warm)
+    for (name, x), y in zip(a.policy.state_dict().items(), b.policy.state_dict().values(),
+                            strict=True):
+        assert (x == y).all(), name
+    assert s["iterations"] == 0
+    assert s["warm_start"]["iterations"] == 1 and len(s["warm_start"]["sha256"]) == 64
+    assert s["total_training_min"] >= s["warm_start"]["total_training_min"]
+    with pytest.raises(ValueError, match="other network shapes"):
+        train(synth_dir, tmp_path / "bad.pt",
+              DynamicsTrainConfig(**{**cfg.__dict__, "init_from": str(src), "hidden": (16,)}),
+              tiny_kinematics, progress=False, manifest_name=None)
