@@ -9,6 +9,7 @@ import numpy as np
 import torch
 
 from services.kinematics.features import KinematicEstimate, decode, session_features
+from services.kinematics.fusion import fuse_odometry
 from services.kinematics.model import KinematicsNet, stack_outputs
 
 DEFAULT_FILE = "kinematics.pt"
@@ -42,9 +43,15 @@ def run_outputs(model: KinematicsNet, x: np.ndarray) -> np.ndarray:
     return stack_outputs(model(torch.from_numpy(x)[None]))[0].numpy()
 
 
-def estimate(session, model: KinematicsNet | None = None) -> KinematicEstimate:
-    """KinematicsNet's world-frame estimate for a session (already at 60 Hz)."""
+def estimate(session, model: KinematicsNet | None = None,
+             odometry: bool = True) -> KinematicEstimate:
+    """KinematicsNet's world-frame estimate for a session (already at 60 Hz); with `odometry`,
+    its stride-mean horizontal velocities come from the foot IMUs' zero-velocity-updated
+    odometry wherever that is reliable (services.kinematics.fusion; a model that masks the
+    insoles gets odometry that does not use them either)."""
     model = model or shipped_model()
-    x = session_features(session, mask_insoles=getattr(model, "mask_insoles", False))
+    masked = getattr(model, "mask_insoles", False)
+    x = session_features(session, mask_insoles=masked)
     out = run_outputs(model, x)
-    return decode(out, session.imu_ori, session.meta.subject.height_m, session.fps)
+    est = decode(out, session.imu_ori, session.meta.subject.height_m, session.fps)
+    return fuse_odometry(est, session, use_insoles=not masked) if odometry else est

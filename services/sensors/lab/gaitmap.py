@@ -26,6 +26,7 @@ from services.sensors.lab.geometry import ELBOW, EX, EZ, WRIST, unit
 from services.sensors.lab.recording import IC, TO, LabImportError
 from services.sensors.lab.segments import TRUNK_LEAN_RAD
 from services.sensors.lab.session import FPS, _Frames
+from services.sensors.odometry import positions, zupt_velocity
 from services.sensors.synth import GRAVITY, contact_runs, insole_cop, second_difference
 
 GAITMAP_IMU_RATE = 204.8
@@ -79,7 +80,8 @@ def _strapdown(acc: np.ndarray, gyro_dps: np.ndarray, rate: float, q0: np.ndarra
                still: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Orientation (T, 4) of the sensor in the world (gyro integration from q0, tilt pulled
     toward gravity while still), free acceleration (T, 3) and a zero-velocity-updated
-    position (T, 3) with the velocity drift of each movement removed linearly."""
+    position (T, 3) with the velocity drift of each movement removed linearly
+    (services.sensors.odometry.zupt_velocity)."""
     T = acc.shape[0]
     dq = rot.quat_from_angular_velocity(np.radians(gyro_dps), 1.0 / rate)
     q = np.empty((T, 4))
@@ -92,17 +94,8 @@ def _strapdown(acc: np.ndarray, gyro_dps: np.ndarray, rate: float, q0: np.ndarra
             qt = rot.quat_mul(rot.axis_angle_to_quat(TILT_GAIN * fix), qt)
         q[t] = rot.quat_normalize(qt)
     free = rot.quat_apply(q, acc) - GRAVITY * EZ
-    vel = np.cumsum(free, axis=0) / rate
-    vel[still] = 0.0
-    for a, e in contact_runs(~still):
-        lo = vel[a - 1] if a > 0 else np.zeros(3)
-        hi_raw = np.cumsum(free[a:e + 2], axis=0)[-1] / rate + lo if e + 1 < T else None
-        seg = lo + np.cumsum(free[a:e + 1], axis=0) / rate
-        if hi_raw is not None:
-            ramp = np.linspace(0.0, 1.0, e - a + 1)[:, None]
-            seg = seg - ramp * (seg[-1] - 0.0)
-        vel[a:e + 1] = seg
-    return q, free, np.cumsum(vel, axis=0) / rate
+    vel, _ = zupt_velocity(free, still, rate)
+    return q, free, positions(vel, rate)
 
 
 def read_gaitmap(folder: str | Path, height_m: float | None = None,
