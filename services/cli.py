@@ -153,6 +153,12 @@ def train_dynamics(
                                         "a warm start wants the lr its source ended at"),
     velocity_lead: bool = typer.Option(True, help="base targets lead by (kd / kp) · the "
                                                   "estimate's joint rates (off: run 1)"),
+    odometry: bool = typer.Option(True, help="references with the foot-IMU odometry fusion "
+                                             "(off: runs 1 and 2)"),
+    fall_distance: float = typer.Option(1.0, help="terminate when a body is this far from the "
+                                                  "truth, m (run 1: 0.5)"),
+    min_root_height: float = typer.Option(0.5, help="terminate when the pelvis is this low, m "
+                                                    "(run 1: 0.3)"),
 ) -> None:
     """Train DynamicsNet with PPO + AMP on vectorised MuJoCo environments; resumable."""
     from services.dynamics.train import DynamicsTrainConfig, train
@@ -160,7 +166,8 @@ def train_dynamics(
     cfg = DynamicsTrainConfig(sequences=sequences, envs=envs, workers=workers, horizon=horizon,
                               minutes=minutes, max_iterations=max_iterations, seed=seed,
                               init_from=str(init_from or ""), target_kl=target_kl, lr=lr,
-                              velocity_lead=velocity_lead)
+                              velocity_lead=velocity_lead, odometry=odometry,
+                              fall_distance=fall_distance, min_root_height=min_root_height)
     summary = train(data, out, cfg, kinematics or _weights("kinematics.pt"),
                     manifest_name=None if out.parent.resolve() != _weights("").resolve()
                     else out.stem)

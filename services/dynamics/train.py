@@ -82,9 +82,13 @@ class DynamicsTrainConfig:
     # warm start (a fresh run only): the policy, its observation normaliser and the
     # discriminator from this DynamicsNet file; its training time counts in the total
     init_from: str = ""
+    # the estimate's stride-mean velocities from the foot-IMU odometry (kinematics.fusion);
+    # runs before it existed trained without (a checkpoint lacking the key resumes as False)
+    odometry: bool = True
 
 
-def build_references(data: Path, limit: int, kinematics_weights: Path) -> list[Reference]:
+def build_references(data: Path, limit: int, kinematics_weights: Path,
+                     odometry: bool = True) -> list[Reference]:
     """References (estimate + truth) for the first `limit` sessions of a synthetic set."""
     from services.kinematics.infer import estimate, load_model
     from services.sensors.format import read_session
@@ -96,7 +100,7 @@ def build_references(data: Path, limit: int, kinematics_weights: Path) -> list[R
     refs = []
     for f in files:
         s = read_session(f)
-        refs.append(Reference.from_estimate(estimate(s, model), s, with_truth=True,
+        refs.append(Reference.from_estimate(estimate(s, model, odometry), s, with_truth=True,
                                             mask_insoles=model.mask_insoles, name=f.name))
     return refs
 
@@ -171,7 +175,7 @@ def train(data: Path, out: Path, cfg: DynamicsTrainConfig, kinematics_weights: P
     torch.set_num_threads(1)
     torch.manual_seed(cfg.seed)
     rng = np.random.default_rng(cfg.seed)
-    refs = build_references(data, cfg.sequences, kinematics_weights)
+    refs = build_references(data, cfg.sequences, kinematics_weights, cfg.odometry)
     real = RealMotion(refs, np.random.default_rng(cfg.seed + 1))
     tcfg = TrackingConfig(episode_frames=cfg.episode_frames, angle_noise=cfg.angle_noise,
                           fall_distance=cfg.fall_distance, min_root_height=cfg.min_root_height,
@@ -196,7 +200,8 @@ def train(data: Path, out: Path, cfg: DynamicsTrainConfig, kinematics_weights: P
     out.parent.mkdir(parents=True, exist_ok=True)
     if ckpt.exists():
         c = torch.load(ckpt, weights_only=False)  # resuming: the warm start is in it already
-        check_resumable(c["config"], asdict(cfg), RESUMABLE_OVERRIDES, ckpt)
+        check_resumable({"odometry": False, **c["config"]}, asdict(cfg), RESUMABLE_OVERRIDES,
+                        ckpt)
         model.load_state_dict(c["model"])
         disc.load_state_dict(c["disc"])
         opt.load_state_dict(c["opt"])
