@@ -6,8 +6,9 @@ probability that the last 10 frames look like real motion below β_φ = 0.7 (or 
 simulation). On a fall at frame t, with s = t − N: the root is reset to
 p_sim(s) + Δp_kin(s..t) (the estimate's integrated root displacement), the pose to the FA
 estimate, the root velocity has the contact foot's velocity subtracted, and the body is lifted
-so its lowest point is ≥ 5 cm above the floor. Frames s+1..t are replaced by the cached
-estimate placed on that trajectory and marked `source` = 1 (recovered); simulated frames are 0.
+so its lowest point is ≥ 5 cm above the floor. Frames s+1..t, and the frames after the reset
+until a foot touches down again (the drop from the lift), are replaced by the cached estimate
+placed on that trajectory and marked `source` = 1 (recovered); simulated frames are 0.
 During recovered frames torques are zero and the GRF is the insoles' vertical force.
 """
 
@@ -40,6 +41,9 @@ class RecoveryConfig:
     min_root_height: float = 0.30  # β_z, m
     min_disc_prob: float = 0.70  # β_φ
     lift_m: float = 0.05
+    # after a reset the lifted humanoid drops (5 cm take 0.1 s): frames until a foot touches
+    # down, at most settle_s, are part of the recovery (else each recovery adds a false step)
+    settle_s: float = 0.25
 
 
 class DynamicsNet:
@@ -187,6 +191,21 @@ def rollout(ref: Reference, net: DynamicsNet, cfg: RecoveryConfig | None = None,
     # the discriminator to matter.
     recent = [{k: np.array(v) for k, v in state.amp_inputs().items()}] * WINDOW
     est_root = ref.est_root_pos  # integrated estimate: only its displacements are used
+
+    def place(k: slice, anchor: int) -> None:
+        """Frames k become the cached estimate, on the path continuing from frame anchor."""
+        root = rec.a["root_pos"][anchor] - est_root[anchor] + est_root[k]
+        rec.a["root_pos"][k] = root
+        rec.a["joint_quat"][k] = ref.local_quat[k]
+        rec.a["joint_pos"][k] = skel.fk(ref.local_quat[k], root)[0]
+        rec.a["torque"][k] = 0.0
+        rec.a["grf"][k] = 0.0
+        rec.a["grf"][k, :, 2] = ref.insole_grf[k]
+        rec.a["contact"][k] = ref.insole_contact[k]
+        rec.recovered(k)
+
+    settle = max(1, int(round(cfg.settle_s * ref.fps)))
+    settle_until = 0  # after a reset, frames before this one with no foot contact: recovered
     for t in range(1, T):
         if progress is not None and t % N == 0:
             progress(t / T)
@@ -201,22 +220,18 @@ def rollout(ref: Reference, net: DynamicsNet, cfg: RecoveryConfig | None = None,
             state = env.reset(None, qpos=q, qvel=np.zeros(hum.NV))
         rec.simulated(t, state)
         recent = [*recent[1:], {k: np.array(v) for k, v in state.amp_inputs().items()}]
+        if settle_until > t:  # dropped from the lift after a reset: still recovering
+            if state.foot_contact.any():
+                settle_until = 0
+            else:
+                place(slice(t, t + 1), t - 1)
+                continue
         fallen = res.unstable or (state.root_height < cfg.min_root_height
                                   and net.real_probability(_window(recent)) < cfg.min_disc_prob)
         if not fallen:
             continue
         s = max(0, t - N)
-        # the cached estimate of frames s+1..t, placed on the recovered path
-        k = slice(s + 1, t + 1)
-        root = rec.a["root_pos"][s] - est_root[s] + est_root[k]
-        rec.a["root_pos"][k] = root
-        rec.a["joint_quat"][k] = ref.local_quat[k]
-        rec.a["joint_pos"][k] = skel.fk(ref.local_quat[k], root)[0]
-        rec.a["torque"][k] = 0.0
-        rec.a["grf"][k] = 0.0
-        rec.a["grf"][k, :, 2] = ref.insole_grf[k]
-        rec.a["contact"][k] = ref.insole_contact[k]
-        rec.recovered(k)
+        place(slice(s + 1, t + 1), s)
         qpos = hum.pose_to_qpos(ref.local_quat[t], rec.a["root_pos"][t])
         qvel = ref.est_qvel[t].copy()
         stance = ref.insole_contact[t] > 0.5
@@ -228,8 +243,7 @@ def rollout(ref: Reference, net: DynamicsNet, cfg: RecoveryConfig | None = None,
         if lift > 0:
             qpos[2] += lift
         state = env.reset(None, qpos=qpos, qvel=qvel)
-        rec.a["root_pos"][t] = qpos[:3]
-        rec.a["joint_pos"][t] = state.body_pos
+        settle_until = t + 1 + settle
         recent = [{k: np.array(v) for k, v in state.amp_inputs().items()}] * WINDOW
     out = {k: v.astype(np.float32) for k, v in rec.finish().items()}
     out["fps"] = np.array(ref.fps)
