@@ -9,8 +9,9 @@ every stage but dynamics), and scored:
 * walking speed, cadence, stride length: gait.analyse on the platform's output against the
   same analysis of the lab truth (marker pelvis and ankles, contact from the lab's events),
   |error| in %;
-* vGRF: RMSE per foot over the frames a force plate measures that foot, both signals 7 Hz
-  low-passed over each such stretch, % body weight;
+* vGRF: RMSE per foot over the simulated frames (source 0) in which a force plate measures
+  that foot, both signals 7 Hz low-passed over each such stretch, % body weight (a recovered
+  frame's GRF is the insoles', which the import builds from these plates);
 * contact timing: initial-contact and toe-off times from the platform's contact against the
   lab's events (nearest within EVENT_TOLERANCE_S), mean |error| in ms;
 * hip, knee, ankle sagittal angles (clinical_angles) against the lab model's, RMSE in
@@ -249,8 +250,13 @@ def score(session: Session, pred: dict[str, np.ndarray]) -> dict[str, Any]:
         pz = np.where(np.isfinite(tz), np.asarray(pred["grf"][:T, :, 2], float), np.nan)
         pz = np.stack([_runs_lowpass(pz[:, s], fps) for s in range(2)], 1)
         tz = np.stack([_runs_lowpass(tz[:, s], fps) for s in range(2)], 1)
-        ok = np.isfinite(tz)
-        out["vgrf_rmse_pct_bw"] = float(100.0 * np.sqrt(((pz - tz)[ok] ** 2).mean()) / bw)
+        # simulated frames only: a recovered frame's GRF is the insoles' force, which an
+        # imported recording builds from these very plates
+        sim = np.asarray(pred.get("source", np.zeros(T)), float)[:T] < 0.5
+        ok = np.isfinite(tz) & sim[:, None]
+        out["vgrf_frames"] = int(ok.sum())
+        if ok.any():
+            out["vgrf_rmse_pct_bw"] = float(100.0 * np.sqrt(((pz - tz)[ok] ** 2).mean()) / bw)
     lab_angles = t.get("truth_lab_angles")
     angles = ca.joint_angles(np.asarray(pred["joint_quat"][:T], float))
     for j, joint in enumerate(ca.JOINTS):
@@ -423,7 +429,8 @@ def _summary(rows: list[Row]) -> list[str]:
     vgrf = [r.scores["vgrf_rmse_pct_bw"] for r in real
             if r.scores.get("vgrf_rmse_pct_bw") is not None]
     out.append(f"* vGRF against the plates: {min(vgrf):.1f}–{max(vgrf):.1f} % BW RMSE."
-               if vgrf else "* vGRF against the plates: not available (no simulated GRF).")
+               if vgrf else "* vGRF against the plates: not available (no simulated frame on a "
+               "plate).")
     return [*out, ""]
 
 

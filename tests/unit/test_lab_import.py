@@ -302,6 +302,10 @@ def test_scores_measure_what_they_say(synthetic):
     assert off["to_err_ms"] == pytest.approx(50.0, abs=10.0)
     assert off["vgrf_rmse_pct_bw"] == pytest.approx(10.0, abs=0.5)
     assert off["pelvis_err_m"] > 0.1
+    # recovered frames carry the insoles' force (built from these plates): not scored
+    rec = {**_as_prediction(s, grf_offset=0.1 * bw), "source": np.ones(s.num_frames)}
+    recovered = score(s, rec)
+    assert recovered["vgrf_rmse_pct_bw"] is None and recovered["vgrf_frames"] == 0
 
 
 def test_eval_lab_command_writes_the_report(synthetic, tmp_path, monkeypatch):
