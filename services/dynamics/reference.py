@@ -31,6 +31,7 @@ from services.body.skeleton import (
     Skeleton,
 )
 from services.kinematics.features import NUM_INPUTS, KinematicEstimate, sensor_features
+from services.sensors.odometry import positions
 
 if TYPE_CHECKING:
     from services.motion.clip import Motion
@@ -326,8 +327,7 @@ class Reference:
         """Root trajectory (T, 3) integrated from the estimated root velocity, starting at the
         rest pelvis height over the origin (the estimate has no global position)."""
         start = np.array([0.0, 0.0, Skeleton(self.height_m).rest_root_height])
-        steps = np.cumsum(self.key_vel[:-1, ROOT_KEY] / self.fps, axis=0)
-        return np.concatenate([start[None], start[None] + steps], axis=0)
+        return start + positions(self.key_vel[:, ROOT_KEY], self.fps)
 
     @cached_property
     def est_qpos(self) -> np.ndarray:

@@ -148,11 +148,9 @@ class _Recorder:
                   "grf": np.zeros((T, 2, 3)), "contact": np.zeros((T, 2)),
                   "source": np.zeros(T)}
         self.qpos = np.zeros((T, hum.NQ))
-        self.from_sim = np.zeros(T, dtype=bool)  # joint_quat still to come from qpos
 
     def simulated(self, t: int, s: SimState) -> None:
         self.qpos[t] = s.qpos
-        self.from_sim[t] = True
         self.a["root_pos"][t] = s.qpos[hum.QPOS_ROOT_POS]
         self.a["joint_pos"][t] = s.body_pos
         self.a["torque"][t] = s.torque.reshape(23, 3)
@@ -162,12 +160,12 @@ class _Recorder:
 
     def recovered(self, k: slice) -> None:
         """Frames k hold the cached estimate (their arrays are written by the caller)."""
-        self.from_sim[k] = False
         self.a["source"][k] = 1.0
 
     def finish(self) -> dict[str, np.ndarray]:
-        if self.from_sim.any():
-            self.a["joint_quat"][self.from_sim] = hum.qpos_to_pose(self.qpos[self.from_sim])[0]
+        sim = self.a["source"] == 0.0
+        if sim.any():
+            self.a["joint_quat"][sim] = hum.qpos_to_pose(self.qpos[sim])[0]
         return self.a
 
 

@@ -20,6 +20,7 @@ import numpy as np
 
 from services.body import rotations as rot
 from services.body.skeleton import KEY_JOINTS, LEAF_JOINTS, NUM_JOINTS, Skeleton
+from services.sensors.odometry import positions
 
 G = 9.81
 ACC_SCALE = 10.0
@@ -130,8 +131,7 @@ class KinematicEstimate:
 
     def integrated_root(self, start: np.ndarray) -> np.ndarray:
         """Root trajectory (T,3) from the predicted root velocity (the kinematic baseline)."""
-        steps = np.cumsum(self.root_vel[:-1] / self.fps, axis=0)
-        return np.concatenate([start[None], start[None] + steps], axis=0)
+        return start[None] + positions(self.root_vel, self.fps)
 
 
 def decode(outputs: np.ndarray, imu_ori: np.ndarray, height_m: float, fps: float

@@ -38,7 +38,7 @@ from scipy.sparse.linalg import spsolve
 
 from services.body.skeleton import FOOT_JOINTS
 from services.kinematics.features import KinematicEstimate
-from services.sensors.odometry import FootOdometry, session_odometry
+from services.sensors.odometry import FootOdometry, positions, session_odometry
 from services.sensors.synth import contact_runs
 
 SEGMENT_S = 0.5
@@ -151,7 +151,7 @@ def velocity_correction(root_vel: np.ndarray, ankle_rel: np.ndarray,
         if foot.position.shape != (T, 3):
             raise ValueError(f"{side} foot odometry has {foot.position.shape[0]} frames, "
                              f"the root velocity {T}")
-    R = np.concatenate([np.zeros((1, 2)), np.cumsum(v[:-1, :2], axis=0) / fps])
+    R = positions(v[:, :2], fps)
     windows, targets = [], []
     for s, foot in enumerate(feet):
         y = foot.position[:, :2] - rel[:, s, :2] - R  # where the planted foot puts the root

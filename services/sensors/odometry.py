@@ -138,11 +138,12 @@ def zupt_velocity(acc: np.ndarray, still: np.ndarray, fps: float
 
 
 def positions(vel: np.ndarray, fps: float) -> np.ndarray:
-    """Positions (T, 3) from velocities (T, 3): p[0] = 0, p[t] = Σ_{i<t} v[i] / fps (the
-    convention of KinematicEstimate.integrated_root)."""
+    """Positions (T, …) from velocities (T, …): p[0] = 0, p[t] = Σ_{i<t} v[i] / fps — the one
+    integration convention of global paths (KinematicEstimate.integrated_root,
+    Reference.est_root_pos, the fusion)."""
     fps = _check_fps(fps)
     v = np.asarray(vel, dtype=np.float64)
-    return np.concatenate([np.zeros((1, *v.shape[1:])), np.cumsum(v[:-1], axis=0) / fps])
+    return np.concatenate([np.zeros((1, *v.shape[1:])), np.cumsum(v[:-1] / fps, axis=0)])
 
 
 def still_frames(acc: np.ndarray, ori: np.ndarray, contact: np.ndarray, fps: float
