@@ -243,6 +243,7 @@ def score(session: Session, pred: dict[str, np.ndarray]) -> dict[str, Any]:
     out["strides_platform"] = sum(p_gait["n_strides"].values())
     out["strides_lab"] = sum(t_gait["n_strides"].values())
     out |= event_errors(np.asarray(pred["contact"][:T]), t["truth_events"], fps)
+    sim = np.asarray(pred.get("source", np.zeros(T)), float)[:T] < 0.5  # simulated frames
     out["vgrf_rmse_pct_bw"] = None
     if "grf" in pred and np.isfinite(t["truth_grf"]).any():
         bw = subject.mass_kg * GRAVITY
@@ -252,7 +253,6 @@ def score(session: Session, pred: dict[str, np.ndarray]) -> dict[str, Any]:
         tz = np.stack([_runs_lowpass(tz[:, s], fps) for s in range(2)], 1)
         # simulated frames only: a recovered frame's GRF is the insoles' force, which an
         # imported recording builds from these very plates
-        sim = np.asarray(pred.get("source", np.zeros(T)), float)[:T] < 0.5
         ok = np.isfinite(tz) & sim[:, None]
         out["vgrf_frames"] = int(ok.sum())
         if ok.any():
@@ -274,7 +274,6 @@ def score(session: Session, pred: dict[str, np.ndarray]) -> dict[str, Any]:
     if "torque" in pred and lab_m is not None and np.isfinite(lab_m).any():
         m = ca.joint_moments(np.asarray(pred["torque"][:T], float),
                              np.asarray(pred["joint_quat"][:T], float), subject.mass_kg)
-        sim = np.asarray(pred.get("source", np.zeros(T)))[:T] < 0.5
         for j, joint in enumerate(ca.JOINTS):
             d = np.concatenate([(m[joint][side][:, 0] - lab_m[:T, s, j, 0])[sim]
                                 for s, side in enumerate(SIDES)])
