@@ -159,6 +159,11 @@ def train_dynamics(
                                                   "truth, m (run 1: 0.5)"),
     min_root_height: float = typer.Option(0.5, help="terminate when the pelvis is this low, m "
                                                     "(run 1: 0.3)"),
+    anchor_xy: bool = typer.Option(True, help="imitation positions and the termination "
+                                              "distance ignore the horizontal drift from the "
+                                              "truth (off: runs 1-2)"),
+    update_threads: int = typer.Option(2, help="torch threads of the PPO update (the env "
+                                               "workers idle meanwhile; runs 1-2: 1)"),
 ) -> None:
     """Train DynamicsNet with PPO + AMP on vectorised MuJoCo environments; resumable."""
     from services.dynamics.train import DynamicsTrainConfig, train
@@ -167,7 +172,8 @@ def train_dynamics(
                               minutes=minutes, max_iterations=max_iterations, seed=seed,
                               init_from=str(init_from or ""), target_kl=target_kl, lr=lr,
                               velocity_lead=velocity_lead, odometry=odometry,
-                              fall_distance=fall_distance, min_root_height=min_root_height)
+                              fall_distance=fall_distance, min_root_height=min_root_height,
+                              anchor_xy=anchor_xy, update_threads=update_threads)
     summary = train(data, out, cfg, kinematics or _weights("kinematics.pt"),
                     manifest_name=None if out.parent.resolve() != _weights("").resolve()
                     else out.stem)

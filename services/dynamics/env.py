@@ -390,9 +390,23 @@ class ImitationErrors:
     ang_vel: float
 
 
-def imitation_errors(sim: SimState, truth: TruthFrame) -> ImitationErrors:
-    """PHC-style tracking errors of the simulated state against the truth frame."""
-    dp = (sim.body_pos - truth.body_pos).ravel()
+def _anchor_offset(sim: SimState, truth_body_pos: np.ndarray, anchor_xy: bool) -> np.ndarray:
+    """(3,) offset that moves the simulated root horizontally over the truth's root (zero
+    unless anchor_xy)."""
+    if not anchor_xy:
+        return np.zeros(3)
+    d = truth_body_pos[0] - sim.body_pos[0]
+    return np.array([d[0], d[1], 0.0])
+
+
+def imitation_errors(sim: SimState, truth: TruthFrame, anchor_xy: bool = False
+                     ) -> ImitationErrors:
+    """PHC-style tracking errors of the simulated state against the truth frame; with
+    `anchor_xy` the positions are compared with the simulated root moved horizontally over
+    the truth's (the horizontal drift from the truth, which the policy cannot observe, then
+    costs nothing; velocities and rotations are compared as they are)."""
+    dp = (sim.body_pos + _anchor_offset(sim, truth.body_pos, anchor_xy)
+          - truth.body_pos).ravel()
     dv = (sim.body_lin_vel - truth.body_lin_vel).ravel()
     dw = (sim.body_ang_vel - truth.body_ang_vel).ravel()
     # Geodesic angle of R = R_simᵀ R_truth: atan2(|skew part| , (trace − 1) / 2), exact near 0.
@@ -418,14 +432,17 @@ def power(sim: SimState) -> float:
 
 def has_fallen(sim: SimState, ref_body_pos: np.ndarray | None = None, *,
                max_distance: float = FALL_DISTANCE_M,
-               min_root_height: float = FALL_ROOT_HEIGHT_M) -> bool:
+               min_root_height: float = FALL_ROOT_HEIGHT_M, anchor_xy: bool = False) -> bool:
     """Termination: the root is lower than `min_root_height` above the terrain, or any body is
-    farther than `max_distance` from the reference body positions (24, 3) when given."""
+    farther than `max_distance` from the reference body positions (24, 3) when given (with
+    `anchor_xy`: after moving the simulated root horizontally over the reference's, so only
+    the pose and the height count, not the horizontal drift)."""
     if sim.root_height < min_root_height:
         return True
     if ref_body_pos is None:
         return False
-    d2 = ((sim.body_pos - ref_body_pos) ** 2).sum(-1)
+    d2 = ((sim.body_pos + _anchor_offset(sim, ref_body_pos, anchor_xy)
+           - ref_body_pos) ** 2).sum(-1)
     return bool(d2.max() > max_distance * max_distance)
 
 
@@ -461,6 +478,9 @@ class TrackingConfig:
     power_weight: float = POWER_WEIGHT
     balance: bool = True  # the residual acts around the balance feedforward (balance.py)
     velocity_lead: bool = False  # the base targets lead by (kd / kp) · θ̇* (base_targets)
+    # imitation positions and the body-distance termination ignore the horizontal drift from
+    # the truth (imitation_errors, has_fallen)
+    anchor_xy: bool = False
 
     def __post_init__(self) -> None:
         if self.episode_frames < 1:
@@ -547,13 +567,14 @@ class TrackingEnv:
         self.frame, self.steps = t, self.steps + 1
         sim = res.state
         truth = ref.truth_frame(t)
-        err = imitation_errors(sim, truth)
+        err = imitation_errors(sim, truth, cfg.anchor_xy)
         imit = imitation_reward(err)
         pw = power(sim)
         reward = imit - cfg.power_weight * pw
         terminated = res.unstable or has_fallen(sim, truth.body_pos,
                                                 max_distance=cfg.fall_distance,
-                                                min_root_height=cfg.min_root_height)
+                                                min_root_height=cfg.min_root_height,
+                                                anchor_xy=cfg.anchor_xy)
         truncated = not terminated and (t >= ref.num_frames - 1
                                         or self.steps >= cfg.episode_frames)
         obs = env.observation(ref, min(t + 1, ref.num_frames - 1))

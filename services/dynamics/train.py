@@ -28,6 +28,8 @@ from services.dynamics.reference import Reference
 from services.dynamics.terrain import MAP_DIM
 from services.weights.checkpoint import check_resumable, file_sha256, save_atomic
 
+# Settings added after checkpoints were written: those lacking one were trained with this value.
+LEGACY_DEFAULTS = {"odometry": False, "anchor_xy": False}
 # Settings a resumed run may change: budget and machine, not what is learned.
 RESUMABLE_OVERRIDES = ("minutes", "max_iterations", "checkpoint_minutes", "update_threads",
                        "workers")
@@ -62,6 +64,13 @@ class DynamicsTrainConfig:
     # humanoid, so the policy has to learn to stay up in drifted states too.
     fall_distance: float = 1.0
     min_root_height: float = 0.5
+    # the imitation positions and that distance are taken with the simulated root moved
+    # horizontally over the truth's: the policy sees velocity differences only, so its
+    # horizontal drift from the truth (the estimate's integrated velocity error) is not its
+    # to correct. Measured with run 2's policy (80 episodes): every terminated episode ended on
+    # the distance, none on the pelvis height; the root-relative pose was then within 0.37 m of
+    # the truth's in a tenth of them (median 0.71 m).
+    anchor_xy: bool = True
     # PHC uses 0.0005; PD tracking of the noisy estimate here draws ~2 kW, where 0.0005 would
     # outweigh the whole imitation reward, so the penalty is scaled to ~0.2 of it.
     power_weight: float = 0.0001
@@ -70,7 +79,7 @@ class DynamicsTrainConfig:
     checkpoint_minutes: float = 3.0
     # torch threads for the updates: 1, because OpenMP spin-waits collapse (10x) whenever
     # anything else wants the cores; collection runs on one thread too
-    update_threads: int = 1
+    update_threads: int = 2  # both cores: the env workers idle during the update
     max_iterations: int = 0  # 0: until the time budget is spent
     balance: bool = True  # residual around the balance feedforward (balance.py)
     velocity_lead: bool = True  # base targets lead by (kd / kp) · θ̇* (env.base_targets)
@@ -180,7 +189,8 @@ def train(data: Path, out: Path, cfg: DynamicsTrainConfig, kinematics_weights: P
     tcfg = TrackingConfig(episode_frames=cfg.episode_frames, angle_noise=cfg.angle_noise,
                           fall_distance=cfg.fall_distance, min_root_height=cfg.min_root_height,
                           vel_noise=cfg.vel_noise, power_weight=cfg.power_weight,
-                          balance=cfg.balance, velocity_lead=cfg.velocity_lead)
+                          balance=cfg.balance, velocity_lead=cfg.velocity_lead,
+                          anchor_xy=cfg.anchor_xy)
     factory = functools.partial(_subset_env, refs=refs, envs=cfg.envs, seed=cfg.seed,
                                 config=tcfg)
     venv = VecEnv(factory, cfg.envs, num_workers=cfg.workers)
@@ -200,8 +210,7 @@ def train(data: Path, out: Path, cfg: DynamicsTrainConfig, kinematics_weights: P
     out.parent.mkdir(parents=True, exist_ok=True)
     if ckpt.exists():
         c = torch.load(ckpt, weights_only=False)  # resuming: the warm start is in it already
-        check_resumable({"odometry": False, **c["config"]}, asdict(cfg), RESUMABLE_OVERRIDES,
-                        ckpt)
+        check_resumable(c["config"], asdict(cfg), RESUMABLE_OVERRIDES, ckpt, LEGACY_DEFAULTS)
         model.load_state_dict(c["model"])
         disc.load_state_dict(c["disc"])
         opt.load_state_dict(c["opt"])

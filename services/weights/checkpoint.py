@@ -16,9 +16,12 @@ def save_atomic(obj: Any, path: Path) -> None:
     atomic_write(path, lambda f: torch.save(obj, f))
 
 
-def check_resumable(saved: dict, current: dict, overridable: tuple[str, ...], path: Path) -> None:
+def check_resumable(saved: dict, current: dict, overridable: tuple[str, ...], path: Path,
+                    legacy: dict | None = None) -> None:
     """Raise unless a checkpoint's settings equal the current ones, except `overridable`
-    (budget and machine settings, which do not change what is learned)."""
+    (budget and machine settings, which do not change what is learned). `legacy` gives the
+    values of settings added since, for a checkpoint that lacks them."""
+    saved = {**(legacy or {}), **saved}
     diff = sorted(k for k in set(saved) | set(current)
                   if k not in overridable and saved.get(k) != current.get(k))
     if diff:

@@ -567,6 +567,19 @@ def test_imitation_errors_reward_power_and_fall(env, moving: Reference) -> None:
     assert not denv.has_fallen(s, tf.body_pos)
     assert not denv.has_fallen(s, s.body_pos + [0.0, 0.4, 0.0])
     assert denv.has_fallen(s, s.body_pos + np.where(np.arange(24)[:, None] == 22, 0.6, 0.0))
+    # Anchored: a horizontal drift of the whole body is not an error, a raised body is.
+    drift = s.body_pos + [0.8, -0.9, 0.0]
+    assert denv.has_fallen(s, drift) and not denv.has_fallen(s, drift, anchor_xy=True)
+    assert denv.has_fallen(s, s.body_pos + [0.0, 0.0, 0.6], max_distance=0.5, anchor_xy=True)
+    moved = TruthFrame(sim.body_pos + [0.8, -0.9, 0.0], sim.body_quat, sim.body_lin_vel,
+                       sim.body_ang_vel, np.ones(2))
+    assert denv.imitation_errors(sim, moved).pos == pytest.approx((0.64 + 0.81) / 3)
+    assert denv.imitation_errors(sim, moved, anchor_xy=True).pos == pytest.approx(0.0, abs=1e-20)
+    bent = sim.body_pos + np.where(np.arange(24)[:, None] == 15, [0.3, 0.0, 0.0], 0.0)
+    err = denv.imitation_errors(sim, TruthFrame(bent + [2.0, 0.0, 0.0], sim.body_quat,
+                                                sim.body_lin_vel, sim.body_ang_vel, np.ones(2)),
+                                anchor_xy=True)
+    assert err.pos == pytest.approx(0.09 / 72)
     low = env.reset(None, qpos=np.r_[0.0, 0.0, 0.25, 1.0, 0.0, 0.0, 0.0, np.zeros(69)])
     assert low.root_height == pytest.approx(0.25) and denv.has_fallen(low)
 
