@@ -10,7 +10,7 @@ import numpy as np
 from scipy.signal import butter, filtfilt
 
 from services.body import rotations as rot
-from services.body.skeleton import FOOT_JOINTS, TOE_JOINTS, Skeleton, sole_points
+from services.motion.soles import contact_point_steps
 
 
 def align_xy(pred_root: np.ndarray, truth_root: np.ndarray) -> np.ndarray:
@@ -48,33 +48,22 @@ def mpjre_deg(pred_global_quat: np.ndarray, truth_global_quat: np.ndarray) -> fl
     return float(np.degrees(rot.quat_geodesic(pred_global_quat, truth_global_quat)).mean())
 
 
-def sole_world(skel: Skeleton, joint_pos: np.ndarray, global_quat: np.ndarray) -> np.ndarray:
-    """Heel, ball and toe-tip positions (T, 2, 3, 3) of both feet."""
-    out = np.zeros((joint_pos.shape[0], 2, 3, 3))
-    for side in (0, 1):
-        pts = sole_points(skel, side)
-        a, t = FOOT_JOINTS[side], TOE_JOINTS[side]
-        for k, (name, body) in enumerate((("heel", a), ("ball", a), ("toe", t))):
-            out[:, side, k] = joint_pos[:, body] + rot.quat_apply(
-                global_quat[:, body], np.broadcast_to(pts[name], (joint_pos.shape[0], 3)))
-    return out
-
-
 def foot_penetration_mm(soles: np.ndarray) -> float:
     """Mean depth of the feet's lowest points below the floor (z = 0), mm."""
     low = soles[..., 2].min(axis=2)
     return float(1000 * np.clip(-low, 0, None).mean())
 
 
-def foot_sliding_mm(soles: np.ndarray, contact: np.ndarray) -> float:
-    """Mean horizontal motion per frame of each foot's lowest sole point while the truth has
-    the foot in contact on both frames, mm per frame."""
-    low = np.argmin(soles[..., 2], axis=2)  # (T, 2)
-    T = soles.shape[0]
-    pts = soles[np.arange(T)[:, None], np.arange(2)[None], low]  # (T, 2, 3)
-    d = np.linalg.norm(np.diff(pts[..., :2], axis=0), axis=-1)  # (T-1, 2)
+def foot_sliding_mm(soles: np.ndarray, foot_pos: np.ndarray, contact: np.ndarray) -> float:
+    """Mean horizontal motion of each foot's contact point (motion.soles: the lowest sole
+    point, the point chosen at the earlier frame) from frame to frame while the truth has the
+    foot in contact on both frames, mm per frame. soles (T, 2, 3, 3) from soles.sole_world,
+    foot_pos (T, 2, 3) the ankle joints, contact (T, 2). A foot rolling over its heel or toes
+    does not slide (taking each frame's lowest point instead scored the truth itself at
+    60-90 mm per frame, the heel-to-ball jumps)."""
+    steps = contact_point_steps(soles, foot_pos)
     both = (contact[1:] > 0.5) & (contact[:-1] > 0.5)
-    return float(1000 * d[both].mean()) if both.any() else float("nan")
+    return float(1000 * steps[both].mean()) if both.any() else float("nan")
 
 
 def jitter(joint_pos: np.ndarray, fps: float) -> float:

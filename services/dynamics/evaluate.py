@@ -16,9 +16,10 @@ import numpy as np
 
 from services.analysis import metrics as m
 from services.body import rotations as rot
-from services.body.skeleton import Skeleton
+from services.body.skeleton import FOOT_JOINTS, Skeleton
 from services.dynamics.reference import Reference
 from services.dynamics.rollout import DynamicsNet, rollout
+from services.motion.soles import sole_world
 
 ROWS = {"a": "kinematic baseline (integrated velocity)",
         "b": "PD tracking, zero residual + recovery",
@@ -48,14 +49,15 @@ def score(result: dict[str, np.ndarray], session) -> dict[str, float]:
     pos, glob = skel.fk(rot.quat_normalize(result["joint_quat"].astype(np.float64)), root)
     tpos = tr["truth_joint_pos"]
     _, tglob = skel.fk(rot.quat_normalize(tr["truth_joint_quat"]), tr["truth_root_pos"])
-    soles = m.sole_world(skel, pos, glob)
+    soles = sole_world(skel, pos, glob)
     src = result.get("source", np.zeros(root.shape[0]))
     row = {
         "g_mpjpe_mm": m.mpjpe_mm(pos, tpos),
         "pa_mpjpe_mm": m.pa_mpjpe_mm(pos, tpos),
         "mpjre_deg": m.mpjre_deg(glob, tglob),
         "foot_penetration_mm": m.foot_penetration_mm(soles),
-        "foot_sliding_mm": m.foot_sliding_mm(soles, tr["truth_contact"]),
+        "foot_sliding_mm": m.foot_sliding_mm(soles, pos[:, list(FOOT_JOINTS)],
+                                              tr["truth_contact"]),
         "jitter": m.jitter(pos, fps),
         "vgrf_err_pct_bw": (m.vgrf_error_pct_bw(result["grf"][..., 2], tr["truth_grf"],
                                                 session.meta.subject.mass_kg, fps)

@@ -40,6 +40,7 @@ from services.body.skeleton import (
     sole_points,
 )
 from services.motion.clip import Motion
+from services.motion.soles import sole_world
 from services.sensors.format import INSOLE_NAMES, SENSOR_NAMES, Session, SessionMeta, Subject
 
 if TYPE_CHECKING:
@@ -136,20 +137,6 @@ def _clean_runs(contact: np.ndarray, min_len: int) -> np.ndarray:
         if b - a + 1 < min_len:
             c[a : b + 1] = False
     return c
-
-
-def sole_world(skel: Skeleton, joint_pos: np.ndarray, joint_quat: np.ndarray) -> np.ndarray:
-    """World positions (T, 2, 3, 3) of each foot's heel, ball and toe-tip points."""
-    out = np.empty((*joint_pos.shape[:-2], 2, 3, 3))
-    for side in range(2):
-        pts = sole_points(skel, side)
-        ankle, toe = FOOT_JOINTS[side], TOE_JOINTS[side]
-        for k, (name, body) in enumerate((("heel", ankle), ("ball", ankle), ("toe", toe))):
-            off = pts[name] + 0.0 * joint_pos[..., body, :]
-            out[..., side, k, :] = joint_pos[..., body, :] + rot.quat_apply(
-                joint_quat[..., body, :], off
-            )
-    return out
 
 
 def detect_contact(

@@ -15,7 +15,7 @@ from services.motion.activities import Stand, Walk
 from services.motion.com_dynamics import lipm_com, zmp
 from services.motion.gait_params import GaitParams, Subject
 from services.motion.procedural import generate
-from services.motion.soles import sole_positions_from_pose
+from services.motion.soles import sole_world
 
 
 def _stand_after_push(push_mps: float, balance: bool, seconds: float = 4.0) -> float:
@@ -74,7 +74,7 @@ def test_procedural_walking_keeps_its_zmp_near_the_stance_foot() -> None:
     pos, glob = m.global_pose()
     com = body_com(skel, subject.mass_kg, pos, glob)
     z = zmp(com, m.fps)
-    soles = sole_positions_from_pose(m, pos, glob)  # (T, 2, 3, 3)
+    soles = sole_world(m.skeleton, pos, glob)  # (T, 2, 3, 3)
     single = m.contact.sum(-1) == 1
     dist = []
     for f in np.flatnonzero(single)[3:-3]:

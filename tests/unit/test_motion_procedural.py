@@ -22,7 +22,7 @@ from services.motion.activities import (
 from services.motion.clip import Motion
 from services.motion.gait_params import GaitParams, Pathology, Subject, natural_cadence
 from services.motion.procedural import generate, generate_motion
-from services.motion.soles import contact_runs, sole_positions_from_pose, stance_slides
+from services.motion.soles import contact_runs, sole_world, stance_slides
 
 SUBJECT = Subject(1.75, 72.0)
 J = JOINT_INDEX
@@ -60,7 +60,7 @@ def _motion(name: str) -> Motion:
 def _pose(name: str) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     m = _motion(name)
     pos, glob = m.global_pose()
-    return pos, glob, sole_positions_from_pose(m, pos, glob)
+    return pos, glob, sole_world(m.skeleton, pos, glob)
 
 
 def _strikes(m: Motion, side: int) -> list[int]:
@@ -146,7 +146,7 @@ def test_random_programmes_are_clean(seed: int) -> None:
     assert np.abs(np.linalg.norm(q, axis=-1) - 1.0).max() < 1e-9
     assert np.isfinite(m.root_pos).all()
     pos, glob = m.global_pose()
-    soles = sole_positions_from_pose(m, pos, glob)
+    soles = sole_world(m.skeleton, pos, glob)
     assert soles[..., 2].min() >= -0.001 and pos[..., 2].min() >= -0.001
     assert max(s[3] for s in stance_slides(m)) <= 0.005
     assert m.contact.shape == (m.num_frames, 2) and set(np.unique(m.contact)) <= {0.0, 1.0}

@@ -11,6 +11,7 @@ from services.body.anthropometry import com_local, segment_masses
 from services.body.skeleton import SENSOR_SEGMENTS, Skeleton, sole_points
 from services.motion.clip import Motion
 from services.motion.procedural import generate_motion
+from services.motion.soles import sole_world
 from services.sensors import synth
 from services.sensors.noise import NoiseModel
 
@@ -218,7 +219,7 @@ def test_procedural_gait_cop_rolls_with_the_foot() -> None:
         cop = _clean(motion)["insole_cop"]
         skel = motion.skeleton
         pos, glob = motion.global_pose()
-        soles = synth.sole_world(skel, pos, glob)
+        soles = sole_world(skel, pos, glob)
         c = motion.contact > 0.5
         for side in range(2):
             pts = sole_points(skel, side)
