@@ -673,3 +673,21 @@ def test_control_step_rate() -> None:
     print(f"\ncontrol steps/s per core: step {rate['step_per_s']:.0f}, tracking step "
           f"(+ observation, reward, termination) {rate['tracking_step_per_s']:.0f}")
     assert rate["step_per_s"] > 400 and rate["tracking_step_per_s"] > 300
+
+
+def test_a_loaded_foot_rests_on_the_floor_not_in_it(env, standing: Reference) -> None:
+    """Standing for a second, both sole sites rest within 1 mm of the floor; with MuJoCo's
+    default contact (no margin, solref 0.02 s) they sink deeper."""
+
+    def sole_heights(e: denv.HumanoidEnv) -> np.ndarray:
+        e.reset(standing, 0)
+        for t in range(1, 61):
+            e.step(standing.targets[t])
+        sites = [e.model.site(n).id for n in hum.SOLE_SITES]
+        return e.data.site_xpos[sites, 2]
+
+    assert np.abs(sole_heights(env)).max() < 0.001
+    soft = denv.HumanoidEnv(HEIGHT, MASS)
+    soft.model.geom_margin[:] = 0.0
+    soft.model.geom_solref[:] = [0.02, 1.0]
+    assert sole_heights(soft).max() < -0.0006
