@@ -162,6 +162,8 @@ def train_dynamics(
     anchor_xy: bool = typer.Option(True, help="imitation positions and the termination "
                                               "distance ignore the horizontal drift from the "
                                               "truth (off: runs 1-2)"),
+    root_vel_reward: bool = typer.Option(True, help="reward the pelvis's horizontal velocity "
+                                                    "(env.ROOT_VEL_WEIGHTS; off: runs 1-3a)"),
     update_threads: int = typer.Option(2, help="torch threads of the PPO update (the env "
                                                "workers idle meanwhile; runs 1-2: 1)"),
 ) -> None:
@@ -173,7 +175,8 @@ def train_dynamics(
                               init_from=str(init_from or ""), target_kl=target_kl, lr=lr,
                               velocity_lead=velocity_lead, odometry=odometry,
                               fall_distance=fall_distance, min_root_height=min_root_height,
-                              anchor_xy=anchor_xy, update_threads=update_threads)
+                              anchor_xy=anchor_xy, root_vel_reward=root_vel_reward,
+                              update_threads=update_threads)
     summary = train(data, out, cfg, kinematics or _weights("kinematics.pt"),
                     manifest_name=None if out.parent.resolve() != _weights("").resolve()
                     else out.stem)

@@ -84,6 +84,11 @@ OBS_DIM = sum(n for _, n in OBS_LAYOUT)  # 1198
 # PHC imitation reward (DESIGN §6): weight and sharpness per error term, power penalty weight.
 IMITATION_WEIGHTS = {"pos": (0.5, 100.0), "rot": (0.3, 10.0), "vel": (0.1, 0.1),
                      "ang_vel": (0.1, 0.1)}
+# With the drift-free positions (TrackingConfig.anchor_xy) nothing above rewards walking at the
+# truth's speed (the velocity term's sharpness 0.1 is flat at walking-speed errors): a tenth of
+# the weight moves from the positions to the pelvis's horizontal velocity (0.3 m/s off: 0.41).
+ROOT_VEL_WEIGHTS = {"pos": (0.4, 100.0), "rot": (0.3, 10.0), "vel": (0.1, 0.1),
+                    "ang_vel": (0.1, 0.1), "root_vel": (0.1, 10.0)}
 POWER_WEIGHT = 0.0005
 FALL_DISTANCE_M = 0.5
 FALL_ROOT_HEIGHT_M = 0.3
@@ -388,6 +393,7 @@ class ImitationErrors:
     rot: float
     vel: float
     ang_vel: float
+    root_vel: float = 0.0  # (m/s)², the pelvis's horizontal velocity
 
 
 def _anchor_offset(sim: SimState, truth_body_pos: np.ndarray, anchor_xy: bool) -> np.ndarray:
@@ -415,14 +421,17 @@ def imitation_errors(sim: SimState, truth: TruthFrame, anchor_xy: bool = False
     sin = np.sqrt(np.einsum("bij,bij->b", skew, skew) * 0.125)
     angle = np.arctan2(sin, 0.5 * (np.einsum("bii->b", R) - 1.0))
     n = dp.size
+    dr = dv[:2]  # the root is body 0
     return ImitationErrors(pos=float(dp @ dp) / n, rot=float(angle @ angle) / angle.size,
-                           vel=float(dv @ dv) / n, ang_vel=float(dw @ dw) / n)
+                           vel=float(dv @ dv) / n, ang_vel=float(dw @ dw) / n,
+                           root_vel=float(dr @ dr))
 
 
-def imitation_reward(err: ImitationErrors) -> float:
-    """0.5·exp(−100·pos) + 0.3·exp(−10·rot) + 0.1·exp(−0.1·vel) + 0.1·exp(−0.1·ang_vel)."""
-    return float(sum(w * math.exp(-k * getattr(err, name))
-                     for name, (w, k) in IMITATION_WEIGHTS.items()))
+def imitation_reward(err: ImitationErrors,
+                     weights: dict[str, tuple[float, float]] = IMITATION_WEIGHTS) -> float:
+    """Σ w·exp(−k·error) over the terms of `weights` (name: (w, k)); by default PHC's
+    0.5·exp(−100·pos) + 0.3·exp(−10·rot) + 0.1·exp(−0.1·vel) + 0.1·exp(−0.1·ang_vel)."""
+    return float(sum(w * math.exp(-k * getattr(err, name)) for name, (w, k) in weights.items()))
 
 
 def power(sim: SimState) -> float:
@@ -481,6 +490,7 @@ class TrackingConfig:
     # imitation positions and the body-distance termination ignore the horizontal drift from
     # the truth (imitation_errors, has_fallen)
     anchor_xy: bool = False
+    root_vel_reward: bool = False  # imitation_reward with ROOT_VEL_WEIGHTS
 
     def __post_init__(self) -> None:
         if self.episode_frames < 1:
@@ -568,7 +578,8 @@ class TrackingEnv:
         sim = res.state
         truth = ref.truth_frame(t)
         err = imitation_errors(sim, truth, cfg.anchor_xy)
-        imit = imitation_reward(err)
+        imit = imitation_reward(err, ROOT_VEL_WEIGHTS if cfg.root_vel_reward
+                                else IMITATION_WEIGHTS)
         pw = power(sim)
         reward = imit - cfg.power_weight * pw
         terminated = res.unstable or has_fallen(sim, truth.body_pos,

@@ -29,7 +29,7 @@ from services.dynamics.terrain import MAP_DIM
 from services.weights.checkpoint import check_resumable, file_sha256, save_atomic
 
 # Settings added after checkpoints were written: those lacking one were trained with this value.
-LEGACY_DEFAULTS = {"odometry": False, "anchor_xy": False}
+LEGACY_DEFAULTS = {"odometry": False, "anchor_xy": False, "root_vel_reward": False}
 # Settings a resumed run may change: budget and machine, not what is learned.
 RESUMABLE_OVERRIDES = ("minutes", "max_iterations", "checkpoint_minutes", "update_threads",
                        "workers")
@@ -71,6 +71,10 @@ class DynamicsTrainConfig:
     # the distance, none on the pelvis height; the root-relative pose was then within 0.37 m of
     # the truth's in a tenth of them (median 0.71 m).
     anchor_xy: bool = True
+    # ... and then the pelvis's horizontal velocity is rewarded instead (env.ROOT_VEL_WEIGHTS):
+    # 30 min of anchor_xy alone (run 3a) raised the simulated frames 76.9 -> 79.1 % but the
+    # 10 s drift from the truth went 1.13 -> 1.31 m (16 unseen sessions)
+    root_vel_reward: bool = True
     # PHC uses 0.0005; PD tracking of the noisy estimate here draws ~2 kW, where 0.0005 would
     # outweigh the whole imitation reward, so the penalty is scaled to ~0.2 of it.
     power_weight: float = 0.0001
@@ -190,7 +194,7 @@ def train(data: Path, out: Path, cfg: DynamicsTrainConfig, kinematics_weights: P
                           fall_distance=cfg.fall_distance, min_root_height=cfg.min_root_height,
                           vel_noise=cfg.vel_noise, power_weight=cfg.power_weight,
                           balance=cfg.balance, velocity_lead=cfg.velocity_lead,
-                          anchor_xy=cfg.anchor_xy)
+                          anchor_xy=cfg.anchor_xy, root_vel_reward=cfg.root_vel_reward)
     factory = functools.partial(_subset_env, refs=refs, envs=cfg.envs, seed=cfg.seed,
                                 config=tcfg)
     venv = VecEnv(factory, cfg.envs, num_workers=cfg.workers)

@@ -559,6 +559,11 @@ def test_imitation_errors_reward_power_and_fall(env, moving: Reference) -> None:
     want = (0.5 * np.exp(-100 * 0.01 / 3) + 0.3 * np.exp(-10 * err.rot) + 0.1 * np.exp(-0.1)
             + 0.1)
     assert denv.imitation_reward(err) == pytest.approx(want)
+    # the pelvis's horizontal velocity: 1 m/s off in x and in y
+    assert err.root_vel == pytest.approx(2.0)
+    want_rv = (0.4 * np.exp(-100 * 0.01 / 3) + 0.3 * np.exp(-10 * err.rot) + 0.1 * np.exp(-0.1)
+               + 0.1 + 0.1 * np.exp(-10 * 2.0))
+    assert denv.imitation_reward(err, denv.ROOT_VEL_WEIGHTS) == pytest.approx(want_rv)
     s = env.step(moving.targets[21]).state
     assert denv.power(s) == pytest.approx(float(np.sum(np.abs(s.torque * s.hinge_vel))))
     assert denv.power(s) > 0.0
