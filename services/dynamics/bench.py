@@ -12,8 +12,10 @@ from services.dynamics.rollout import DynamicsNet, rollout
 
 
 def bench(net: DynamicsNet, kinematics, seconds: float = 10.0, seed: int = 4242,
-          repeats: int = 3) -> dict[str, float]:
-    """Real-time factor (simulated seconds per wall second) of a whole-session rollout."""
+          repeats: int = 5) -> dict[str, float]:
+    """Real-time factor (simulated seconds per wall second) of a whole-session rollout: the
+    median of `repeats` rollouts after one untimed warm-up (the first in a process runs
+    ~10 % slower)."""
     from services.kinematics.infer import estimate
     from services.motion.procedural import generate_motion
     from services.sensors.noise import NoiseModel
@@ -23,6 +25,7 @@ def bench(net: DynamicsNet, kinematics, seconds: float = 10.0, seed: int = 4242,
     rng = np.random.default_rng(seed)
     session = motion_to_session(generate_motion(seed, seconds), NoiseModel(), rng)
     ref = Reference.from_estimate(estimate(session, kinematics), session, with_truth=False)
+    rollout(ref, net)
     walls = []
     for _ in range(repeats):
         t = time.perf_counter()
