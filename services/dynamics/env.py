@@ -87,8 +87,7 @@ IMITATION_WEIGHTS = {"pos": (0.5, 100.0), "rot": (0.3, 10.0), "vel": (0.1, 0.1),
 # With the drift-free positions (TrackingConfig.anchor_xy) nothing above rewards walking at the
 # truth's speed (the velocity term's sharpness 0.1 is flat at walking-speed errors): a tenth of
 # the weight moves from the positions to the pelvis's horizontal velocity (0.3 m/s off: 0.41).
-ROOT_VEL_WEIGHTS = {"pos": (0.4, 100.0), "rot": (0.3, 10.0), "vel": (0.1, 0.1),
-                    "ang_vel": (0.1, 0.1), "root_vel": (0.1, 10.0)}
+ROOT_VEL_WEIGHTS = {**IMITATION_WEIGHTS, "pos": (0.4, 100.0), "root_vel": (0.1, 10.0)}
 POWER_WEIGHT = 0.0005
 FALL_DISTANCE_M = 0.5
 FALL_ROOT_HEIGHT_M = 0.3

@@ -81,9 +81,10 @@ class DynamicsTrainConfig:
     angle_noise: float = 0.02
     vel_noise: float = 0.05
     checkpoint_minutes: float = 3.0
-    # torch threads for the updates: 1, because OpenMP spin-waits collapse (10x) whenever
-    # anything else wants the cores; collection runs on one thread too
-    update_threads: int = 2  # both cores: the env workers idle during the update
+    # torch threads for the PPO update: both cores, since the env workers idle meanwhile
+    # (25 iterations from run 2: 810 samples/s with 1, 942 with 2); collection stays on one
+    # thread, because OpenMP spin-waits collapse (10x) whenever anything else wants the cores
+    update_threads: int = 2
     max_iterations: int = 0  # 0: until the time budget is spent
     balance: bool = True  # residual around the balance feedforward (balance.py)
     velocity_lead: bool = True  # base targets lead by (kd / kp) · θ̇* (env.base_targets)
