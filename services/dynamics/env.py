@@ -185,13 +185,15 @@ class HumanoidEnv:
 
     def reset(self, ref: Reference | None, frame: int = 0, qpos: np.ndarray | None = None,
               qvel: np.ndarray | None = None, *, angle_noise: float = 0.0,
-              vel_noise: float = 0.0, rng: np.random.Generator | None = None) -> SimState:
+              vel_noise: float = 0.0, rng: np.random.Generator | None = None,
+              on_floor: bool = False) -> SimState:
         """Put the humanoid in a state and return it.
 
         Without qpos, reference-state init at `frame` of `ref`: the truth when the reference
         has it (lifted only if a foot would be below the terrain), else the estimate (root over
         the origin, lowered or lifted so the lowest foot point touches the terrain). qpos (76,)
-        and qvel (75,) given explicitly are used as they are. `angle_noise` (rad) and
+        and qvel (75,) given explicitly are used as they are, or with `on_floor` lowered or
+        lifted like the estimate's init. `angle_noise` (rad) and
         `vel_noise` (rad/s, and m/s for the root) are standard deviations of a Gaussian
         perturbation of the hinge angles (kept in range) and of qvel, drawn from `rng`.
         The returned state's torque and foot_force are those of the forward dynamics at the
@@ -230,10 +232,10 @@ class HumanoidEnv:
         d.qpos[:] = qpos
         d.qvel[:] = qvel
         d.ctrl[:] = qpos[hum.QPOS_HINGE_ADR]
-        if rsi:
+        if rsi or on_floor:
             mujoco.mj_kinematics(m, d)
             clearance = self.foot_clearance()
-            if not from_truth or clearance < 0.0:
+            if on_floor or not from_truth or clearance < 0.0:
                 d.qpos[2] -= clearance
         mujoco.mj_forward(m, d)
         self._warn0 = self._warnings()

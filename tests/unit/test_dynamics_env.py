@@ -519,6 +519,13 @@ def test_reset_from_estimate_touches_the_ground_and_perturbs_reproducibly(
     assert np.abs(a.hinge_pos - standing.targets[5]).max() > 0.01
     assert np.all(a.hinge_pos >= hum.JOINT_RANGE[:, 0])
     assert env.foot_clearance() >= -1e-9
+    for dz in (-0.03, 0.2):  # an explicit state on_floor is lowered or lifted onto the floor
+        q = standing.truth_qpos[5].copy()
+        q[2] += dz
+        env.reset(None, qpos=q, on_floor=True)
+        assert abs(env.foot_clearance()) < 1e-9
+        env.reset(None, qpos=q)
+        assert env.foot_clearance() == pytest.approx(dz, abs=0.005)  # as given
     with pytest.raises(ValueError, match="rng"):
         env.reset(standing, 5, angle_noise=0.1)
     with pytest.raises(ValueError, match="Hz"):

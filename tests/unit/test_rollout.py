@@ -50,10 +50,8 @@ def test_forced_fall_triggers_recovery_and_output_is_continuous(ref, net):
     src = out["source"]
     assert src[90] == 1 and src[31:91].all()  # the last second before the fall is recovered
     assert src[:31].sum() == 0
-    assert (src[95:] == 0).any()  # simulation resumed after the reset
-    # ... once a foot touched down again: the drop from the reset's lift is recovery too
-    first = 91 + int(np.argmax(src[91:] == 0))
-    assert out["contact"][first].any() and src[91:first].all()
+    # the reset stands the humanoid on the floor: simulation resumes at once, on a foot
+    assert src[91] == 0 and out["contact"][91].any()
     step = np.linalg.norm(np.diff(out["root_pos"], axis=0), axis=-1)
     assert step.max() < 0.08  # no jump: < 4.8 m/s between frames
     # after recovery the pelvis is back at walking height, not on the floor
