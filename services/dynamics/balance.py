@@ -4,6 +4,13 @@ PD tracking alone cannot keep a floating-base humanoid upright: the root is unac
 every correction of its pose has to come from the feet pushing on the ground. Once per control
 step this module computes joint torques that make the stance legs do that:
 
+The stance feet are those touching the floor in the simulation *and* loaded by the person
+(the insole's contact at that frame): a foot the insole reports lifted gets no share of the
+weight even while the simulated one still touches, so the humanoid lets go of it when the
+person did (40 unseen sessions, the shipped policy: G-MPJPE 551 -> 500 mm, vGRF error 21.6 ->
+20.5 % BW, sliding 4.08 -> 3.97 mm/frame, frames simulated 87.7 -> 87.5 %; it was trained with
+simulated contact alone).
+
 1. Weight support (a Jacobian-transpose "virtual wrench"): the generalised force the root
    needs (its bias — gravity and Coriolis — from `mj_rne`, plus an optional PD on the root's
    position relative to the stance feet) is produced by ground wrenches on the stance feet,
@@ -75,11 +82,11 @@ class BalanceAssist:
 
     def torques(self, ref: Reference, t: int, contact: np.ndarray) -> np.ndarray:
         """Feedforward hinge torques (69,) N·m for the step reaching frame t of `ref`, given the
-        simulated foot contacts (2,) of the current state."""
+        simulated foot contacts (2,) of the current state (stance: these and the insoles')."""
         m, d, g = self.model, self.data, self.gains
         mujoco.mj_rne(m, d, 0, self._bias)
         tau = self._bias[self._hinges].copy()  # gravity (and Coriolis) compensation
-        stance = [i for i in range(2) if contact[i] > 0.5]
+        stance = [i for i in range(2) if contact[i] > 0.5 and ref.insole_contact[t, i] > 0.5]
         if not stance:
             return tau
         share = np.clip(ref.insole_grf[t], 1.0, None)[stance]

@@ -51,6 +51,20 @@ def test_balance_feedforward_is_pd_target_offsets_only() -> None:
         assert not env.data.xfrc_applied.any() and not env.data.qfrc_applied.any()
 
 
+def test_a_foot_the_insole_reports_lifted_carries_no_weight() -> None:
+    ref = standing_reference(seconds=1.0, fps=60.0)
+    env = HumanoidEnv(ref.height_m, ref.mass_kg)
+    env.reset(ref, 0)
+    both = env.balance.torques(ref, 1, np.ones(2))
+    lifted = np.array(ref.insole_contact)
+    lifted[1, 1] = 0.0  # the right insole reads no load at frame 1
+    object.__setattr__(ref, "insole_contact", lifted)
+    one = env.balance.torques(ref, 1, np.ones(2))
+    assert np.abs(one - both).max() > 1.0  # N·m: the load moved
+    nobody = env.balance.torques(ref, 1, np.array([0.0, 1.0]))  # left off the floor in sim
+    assert np.allclose(nobody, env.balance.torques(ref, 1, np.zeros(2)))  # gravity comp only
+
+
 def test_lipm_path_has_its_zmp_on_the_given_centre_of_pressure() -> None:
     fps, n = 60.0, 240
     t = np.arange(n) / fps
