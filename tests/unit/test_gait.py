@@ -201,6 +201,16 @@ def test_events_from_contact_and_matching():
     assert ev["left"].initial_contact == pytest.approx([29.5 / FPS])
     assert ev["left"].toe_off == pytest.approx([89.5 / FPS])
     assert ev["right"].initial_contact.size == 0
+    bounce = c.copy()
+    bounce[36:44, 0] = 0.0  # a 0.13 s rebound after the heel strike is not a swing
+    bounce[112:116, 0] = 1.0  # nor a 0.07 s toe scuff in the next swing a stance
+    left = detect_events(bounce, FPS)["left"]
+    assert left.initial_contact == pytest.approx([29.5 / FPS])
+    assert left.toe_off == pytest.approx([89.5 / FPS])
+    step = c.copy()
+    step[50:70, 0] = 0.0  # a real 0.33 s swing splits the contact in two
+    assert detect_events(step, FPS)["left"].initial_contact == pytest.approx(
+        [29.5 / FPS, 69.5 / FPS])
     back = contact_from_events(ev, np.arange(120) / FPS)
     assert np.array_equal(back[:, 0], c[:, 0])
     err = match_events(np.array([1.0, 2.02, 5.0]), np.array([1.01, 2.0, 3.0]), 0.05)
