@@ -168,12 +168,13 @@ def train_dynamics(
                                                "workers idle meanwhile; runs 1-2: 1)"),
 ) -> None:
     """Train DynamicsNet with PPO + AMP on vectorised MuJoCo environments; resumable."""
+    from services.dynamics.env import BaseControl
     from services.dynamics.train import DynamicsTrainConfig, train
 
     cfg = DynamicsTrainConfig(sequences=sequences, envs=envs, workers=workers, horizon=horizon,
                               minutes=minutes, max_iterations=max_iterations, seed=seed,
                               init_from=str(init_from or ""), target_kl=target_kl, lr=lr,
-                              velocity_lead=velocity_lead, odometry=odometry,
+                              control=BaseControl(velocity_lead=velocity_lead), odometry=odometry,
                               fall_distance=fall_distance, min_root_height=min_root_height,
                               anchor_xy=anchor_xy, root_vel_reward=root_vel_reward,
                               update_threads=update_threads)

@@ -29,8 +29,9 @@ power penalty, termination), with the gym-like `reset() / step(action)` that `ve
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import mujoco
 import numpy as np
@@ -54,9 +55,9 @@ from services.sensors.insole import contact_threshold
 
 __all__ = [
     "OBS_DIM", "OBS_LAYOUT", "OBS_SLICES", "SELF_DIM", "SELF_LAYOUT", "SELF_SLICES",
-    "EstFrame", "HumanoidEnv", "ImitationErrors", "SimState", "StepResult", "TrackingConfig",
-    "TrackingEnv", "amp_features", "has_fallen", "imitation_errors", "imitation_reward",
-    "make_tracking_env", "power", "self_state", "step_rate",
+    "BaseControl", "EstFrame", "HumanoidEnv", "ImitationErrors", "SimState", "StepResult",
+    "TrackingConfig", "TrackingEnv", "amp_features", "has_fallen", "imitation_errors",
+    "imitation_reward", "make_tracking_env", "power", "self_state", "step_rate",
 ]
 
 PHYSICS_HZ = 240
@@ -115,6 +116,27 @@ _BAD_QPOS = int(mujoco.mjtWarning.mjWARN_BADQPOS)
 _BAD_QVEL = int(mujoco.mjtWarning.mjWARN_BADQVEL)
 _BOX_SIGNS = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)],
                       dtype=np.float64)
+
+
+@dataclass(frozen=True)
+class BaseControl:
+    """The base targets the policy's residual is added to (`HumanoidEnv.base_targets`): the
+    estimate's hinge angles, plus the balance feedforward (balance.py) when `balance`, plus
+    the velocity lead (kd / kp) · θ̇* when `velocity_lead`. Checkpoints store `as_dict()` as
+    their "controller"."""
+
+    balance: bool = True
+    velocity_lead: bool = True
+
+    def as_dict(self) -> dict[str, bool]:
+        return {"balance": self.balance, "velocity_lead": self.velocity_lead}
+
+    @classmethod
+    def from_dict(cls, d: Mapping[str, Any]) -> BaseControl:
+        """The inverse of `as_dict`; a missing key is False (what a checkpoint saved before
+        the key existed was trained with)."""
+        return cls(balance=bool(d.get("balance", False)),
+                   velocity_lead=bool(d.get("velocity_lead", False)))
 
 
 @dataclass(frozen=True)
@@ -258,20 +280,19 @@ class HumanoidEnv:
 
     # -- step --------------------------------------------------------------------------------
 
-    def base_targets(self, ref: Reference, t: int, balance: bool,
-                     lead: bool = False) -> np.ndarray:
+    def base_targets(self, ref: Reference, t: int, control: BaseControl) -> np.ndarray:
         """The targets (69,) the policy's residual is added to for the step reaching frame t:
-        the estimate's hinge angles, plus the balance feedforward (balance.py) if asked, plus
-        the velocity lead if asked.
+        the estimate's hinge angles, plus the balance feedforward (balance.py) when
+        `control.balance`, plus the velocity lead when `control.velocity_lead`.
 
         The lead (kd / kp) · θ̇*, θ̇* the estimate's causal target rate, turns the actuators'
         τ = kp (θ* − θ) − kd θ̇ into kp (θ* − θ) + kd (θ̇* − θ̇): without it the damping brakes
         every moving joint (measured, walking from reference-state init: the pelvis 0.2 m/s
         slower than the reference within 10 frames, which the policy cannot see to correct)."""
         out = ref.targets[t]
-        if lead:
+        if control.velocity_lead:
             out = out + self._lead_ratio * ref.target_rates[t]
-        if balance:
+        if control.balance:
             out = out + self.balance.offsets(ref, t, self.sim_state().foot_contact)
         return out
 
@@ -486,8 +507,8 @@ class TrackingConfig:
     fall_distance: float = FALL_DISTANCE_M
     min_root_height: float = FALL_ROOT_HEIGHT_M
     power_weight: float = POWER_WEIGHT
-    balance: bool = True  # the residual acts around the balance feedforward (balance.py)
-    velocity_lead: bool = False  # the base targets lead by (kd / kp) · θ̇* (base_targets)
+    # the base the residual acts around (base_targets): balance feedforward, no velocity lead
+    control: BaseControl = BaseControl(velocity_lead=False)
     # imitation positions and the body-distance termination ignore the horizontal drift from
     # the truth (imitation_errors, has_fallen)
     anchor_xy: bool = False
@@ -503,12 +524,10 @@ class TrackingEnv:
 
     reset() → obs; step(action) → (obs, reward, terminated, truncated, info). The action is
     the residual (69,) rad added to the base targets of the frame being reached
-    (`HumanoidEnv.base_targets`: the estimate's hinge angles, plus the balance feedforward
-    when `config.balance` and the velocity lead when `config.velocity_lead`;
-    ActorCritic.residual gives it). reward = PHC imitation reward −
-    power_weight · power; the AMP reward is the trainer's (from `amp_features(info)`). info
-    holds per step: imitation, power, reward_task, frame, ref (index) and the amp_* inputs of
-    the new state.
+    (`HumanoidEnv.base_targets` with `config.control`; ActorCritic.residual gives it).
+    reward = PHC imitation reward − power_weight · power; the AMP reward is the trainer's
+    (from `amp_features(info)`). info holds per step: imitation, power, reward_task, frame,
+    ref (index) and the amp_* inputs of the new state.
     Terminated on a fall (`has_fallen` against the truth); truncated at the reference's end or
     after `config.episode_frames` steps. References of several subjects get one HumanoidEnv
     per subject.
@@ -574,7 +593,7 @@ class TrackingEnv:
                              "hinge target residuals in rad")
         ref, env, cfg = self.ref, self.env, self.config
         t = self.frame + 1
-        res = env.step(env.base_targets(ref, t, cfg.balance, cfg.velocity_lead) + action)
+        res = env.step(env.base_targets(ref, t, cfg.control) + action)
         self.frame, self.steps = t, self.steps + 1
         sim = res.state
         truth = ref.truth_frame(t)

@@ -27,7 +27,7 @@ import torch
 from services.body import humanoid as hum
 from services.body.skeleton import FOOT_JOINTS, KEY_JOINTS, Skeleton
 from services.dynamics.amp import WINDOW, Discriminator, frame_features
-from services.dynamics.env import HumanoidEnv
+from services.dynamics.env import BaseControl, HumanoidEnv
 from services.dynamics.policy import ActorCritic
 from services.dynamics.reference import Reference
 from services.dynamics.state_difference import SimState
@@ -47,17 +47,20 @@ class RecoveryConfig:
     settle_s: float = 0.25
 
 
+# no balance feedforward, no velocity lead: the base of checkpoints that predate both
+_PLAIN = BaseControl(balance=False, velocity_lead=False)
+
+
 class DynamicsNet:
     """The trained policy and discriminator; `zero_residual` gives plain PD tracking."""
 
     def __init__(self, policy: ActorCritic, disc: Discriminator, zero_residual: bool = False,
-                 name: str = "", balance: bool = False, velocity_lead: bool = False) -> None:
+                 name: str = "", control: BaseControl = _PLAIN) -> None:
         self.policy, self.disc = policy.eval(), disc.eval()
         self.zero_residual = zero_residual
         self.name = name
         # the base the residual acts around (as trained): HumanoidEnv.base_targets
-        self.balance = balance
-        self.velocity_lead = velocity_lead
+        self.control = control
         self._mlp = _NumpyActor(policy)
 
     @classmethod
@@ -77,13 +80,12 @@ class DynamicsNet:
         policy.load_state_dict(ck["policy"])
         disc = Discriminator(tuple(ck["disc_config"]["hidden"]))
         disc.load_state_dict(ck["disc"])
-        controller = ck.get("controller", {})
-        trained = bool(controller.get("balance", False))
+        trained = BaseControl.from_dict(ck.get("controller", {}))
         if balance is None:
-            balance = trained and not zero_residual
-        lead = bool(controller.get("velocity_lead", False)) and not zero_residual
-        return cls(policy, disc, zero_residual, name=path.name, balance=balance,
-                   velocity_lead=lead)
+            balance = trained.balance and not zero_residual
+        control = BaseControl(balance=bool(balance),
+                              velocity_lead=trained.velocity_lead and not zero_residual)
+        return cls(policy, disc, zero_residual, name=path.name, control=control)
 
     @torch.no_grad()
     def residual(self, obs: np.ndarray) -> np.ndarray:
@@ -209,8 +211,7 @@ def rollout(ref: Reference, net: DynamicsNet, cfg: RecoveryConfig | None = None,
         if progress is not None and t % N == 0:
             progress(t / T)
         obs = env.observation(ref, t)
-        res = env.step(env.base_targets(ref, t, net.balance, net.velocity_lead)
-                       + net.residual(obs))
+        res = env.step(env.base_targets(ref, t, net.control) + net.residual(obs))
         state = res.state
         if force_fall_at is not None and t == force_fall_at:
             q = state.qpos.copy()

@@ -15,13 +15,19 @@ import platform
 import time
 from dataclasses import asdict, dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import torch
 from tqdm import tqdm
 
 from services.dynamics.amp import FRAME_DIM, WINDOW, Discriminator
-from services.dynamics.env import TrackingConfig, amp_features, make_tracking_env
+from services.dynamics.env import (
+    BaseControl,
+    TrackingConfig,
+    amp_features,
+    make_tracking_env,
+)
 from services.dynamics.policy import ActorCritic
 from services.dynamics.ppo import PPOConfig, Rollout, update
 from services.dynamics.reference import Reference
@@ -86,8 +92,9 @@ class DynamicsTrainConfig:
     # thread, because OpenMP spin-waits collapse (10x) whenever anything else wants the cores
     update_threads: int = 2
     max_iterations: int = 0  # 0: until the time budget is spent
-    balance: bool = True  # residual around the balance feedforward (balance.py)
-    velocity_lead: bool = True  # base targets lead by (kd / kp) · θ̇* (env.base_targets)
+    # the base the residual acts around (env.base_targets): balance feedforward, velocity lead.
+    # Stored flat (as_dict: balance, velocity_lead), as checkpoints have always had it.
+    control: BaseControl = BaseControl()
     # KL-adaptive step size: lr ÷ 1.5 when an update's approx KL exceeds 2 × target, × 1.5
     # below target / 2, within [lr_min, lr_max]
     target_kl: float = 0.01
@@ -99,6 +106,17 @@ class DynamicsTrainConfig:
     # the estimate's stride-mean velocities from the foot-IMU odometry (kinematics.fusion);
     # runs before it existed trained without (a checkpoint lacking the key resumes as False)
     odometry: bool = True
+
+    def as_dict(self) -> dict[str, Any]:
+        """`asdict` with `control` flattened in place into its keys: the form checkpoints and
+        the manifest store, and the resume check compares."""
+        out: dict[str, Any] = {}
+        for k, v in asdict(self).items():
+            if k == "control":
+                out.update(self.control.as_dict())
+            else:
+                out[k] = v
+        return out
 
 
 def build_references(data: Path, limit: int, kinematics_weights: Path,
@@ -194,8 +212,8 @@ def train(data: Path, out: Path, cfg: DynamicsTrainConfig, kinematics_weights: P
     tcfg = TrackingConfig(episode_frames=cfg.episode_frames, angle_noise=cfg.angle_noise,
                           fall_distance=cfg.fall_distance, min_root_height=cfg.min_root_height,
                           vel_noise=cfg.vel_noise, power_weight=cfg.power_weight,
-                          balance=cfg.balance, velocity_lead=cfg.velocity_lead,
-                          anchor_xy=cfg.anchor_xy, root_vel_reward=cfg.root_vel_reward)
+                          control=cfg.control, anchor_xy=cfg.anchor_xy,
+                          root_vel_reward=cfg.root_vel_reward)
     factory = functools.partial(_subset_env, refs=refs, envs=cfg.envs, seed=cfg.seed,
                                 config=tcfg)
     venv = VecEnv(factory, cfg.envs, num_workers=cfg.workers)
@@ -215,7 +233,7 @@ def train(data: Path, out: Path, cfg: DynamicsTrainConfig, kinematics_weights: P
     out.parent.mkdir(parents=True, exist_ok=True)
     if ckpt.exists():
         c = torch.load(ckpt, weights_only=False)  # resuming: the warm start is in it already
-        check_resumable(c["config"], asdict(cfg), RESUMABLE_OVERRIDES, ckpt, LEGACY_DEFAULTS)
+        check_resumable(c["config"], cfg.as_dict(), RESUMABLE_OVERRIDES, ckpt, LEGACY_DEFAULTS)
         model.load_state_dict(c["model"])
         disc.load_state_dict(c["disc"])
         opt.load_state_dict(c["opt"])
@@ -225,7 +243,7 @@ def train(data: Path, out: Path, cfg: DynamicsTrainConfig, kinematics_weights: P
         rec = c.get("last_log", {})
 
     def save_ckpt() -> None:
-        save_atomic({"config": asdict(cfg), "model": model.state_dict(),
+        save_atomic({"config": cfg.as_dict(), "model": model.state_dict(),
                      "disc": disc.state_dict(), "opt": opt.state_dict(),
                      "dopt": dopt.state_dict(), "iteration": it, "samples": samples,
                      "elapsed_s": elapsed, "rng": rng, "torch_rng": torch.get_rng_state(),
@@ -346,7 +364,7 @@ def train(data: Path, out: Path, cfg: DynamicsTrainConfig, kinematics_weights: P
         "training_data": {"dir": str(data), "sequences": len(refs),
                           "hours": round(sum(r.num_frames for r in refs) / 60 / 3600, 3)},
         "kinematics_sha256": file_sha256(kinematics_weights),
-        "config": asdict(cfg),
+        "config": cfg.as_dict(),
         "iterations": it,
         "samples": samples,
         "wall_time_min": round(elapsed / 60, 2),
@@ -357,7 +375,7 @@ def train(data: Path, out: Path, cfg: DynamicsTrainConfig, kinematics_weights: P
         "last_log": {k: rec.get(k) for k in fields},
     }
     save_atomic({"kind": "dynamics", "policy_config": model.config,
-                 "controller": {"balance": cfg.balance, "velocity_lead": cfg.velocity_lead},
+                 "controller": cfg.control.as_dict(),
                  "disc_config": disc.config, "policy": model.state_dict(),
                  "disc": disc.state_dict(), "train": summary}, out)
     summary["sha256"] = file_sha256(out)

@@ -9,7 +9,7 @@ import pytest
 from services.body import humanoid as hum
 from services.body.anthropometry import body_com
 from services.body.skeleton import Skeleton
-from services.dynamics.env import HumanoidEnv
+from services.dynamics.env import BaseControl, HumanoidEnv
 from services.dynamics.reference import standing_reference
 from services.motion.activities import Stand, Walk
 from services.motion.com_dynamics import lipm_com, zmp
@@ -26,8 +26,9 @@ def _stand_after_push(push_mps: float, balance: bool, seconds: float = 4.0) -> f
     qvel = qvel.copy()
     qvel[0] = push_mps
     env.reset(None, qpos=qpos, qvel=qvel)
+    control = BaseControl(balance=balance, velocity_lead=False)
     for t in range(1, ref.num_frames):
-        state = env.step(env.base_targets(ref, t, balance)).state
+        state = env.step(env.base_targets(ref, t, control)).state
         if state.root_height < 0.5:
             return t / ref.fps
     return seconds
@@ -47,7 +48,7 @@ def test_balance_feedforward_is_pd_target_offsets_only() -> None:
     assert np.abs(off).max() <= env.balance.gains.max_offset
     assert np.abs(off).max() > 1e-3  # it does carry the weight
     for _ in range(30):
-        env.step(env.base_targets(ref, 1, True))
+        env.step(env.base_targets(ref, 1, BaseControl(balance=True, velocity_lead=False)))
         assert not env.data.xfrc_applied.any() and not env.data.qfrc_applied.any()
 
 

@@ -7,7 +7,9 @@ import csv
 from pathlib import Path
 
 import pytest
+import torch
 
+from services.dynamics.env import BaseControl
 from services.dynamics.rollout import DynamicsNet
 from services.dynamics.train import DynamicsTrainConfig, train
 from services.kinematics.model import KinematicsNet
@@ -40,6 +42,11 @@ def test_tiny_training_run_resumes(synth_dir, tiny_kinematics, tmp_path):
         assert [int(r["iteration"]) for r in csv.DictReader(f)] == [1, 2, 3]
     net = DynamicsNet.load(out)
     assert net.policy.config["hidden"] == [32]
+    assert net.control == cfg.control == BaseControl(balance=True, velocity_lead=True)
+    # checkpoints keep the base control's settings as flat keys (as the shipped one has them)
+    saved = torch.load(out.with_suffix(".ckpt"), weights_only=False)["config"]
+    assert saved == cfg2.as_dict() and "control" not in saved
+    assert (saved["balance"], saved["velocity_lead"]) == (True, True)
     # changing what is learned is refused
     with pytest.raises(ValueError, match="other settings"):
         train(synth_dir, out, DynamicsTrainConfig(**{**cfg.__dict__, "lr": 1.0}),

@@ -77,3 +77,28 @@ def test_numpy_inference_equals_the_torch_policy() -> None:
     got = np.stack([_NumpyActor(policy)(o) for o in obs])
     np.testing.assert_allclose(got, want, atol=1e-5)
     assert np.abs(want).max() > 0.05  # the comparison is not between zeros
+
+
+@pytest.mark.parametrize(("controller", "balance", "trained", "pd_only"), [
+    ({"balance": True, "velocity_lead": True}, None, (True, True), (False, False)),
+    ({"balance": True}, None, (True, False), (False, False)),  # saved before velocity_lead
+    ({}, None, (False, False), (False, False)),  # saved before both
+    ({"balance": False, "velocity_lead": True}, True, (True, True), (True, False)),
+])
+def test_load_takes_the_base_control_as_trained(tmp_path, controller, balance, trained,
+                                                pd_only) -> None:
+    import torch
+
+    from services.dynamics.env import BaseControl
+
+    policy, disc = ActorCritic(OBS_DIM, 69, hidden=(8,)), Discriminator(hidden=(8,))
+    ck = {"kind": "dynamics", "policy_config": policy.config, "policy": policy.state_dict(),
+          "disc_config": disc.config, "disc": disc.state_dict()}
+    if controller:
+        ck["controller"] = controller
+    path = tmp_path / "d.pt"
+    torch.save(ck, path)
+    assert DynamicsNet.load(path, balance=balance).control == BaseControl(*trained)
+    assert DynamicsNet.load(path, zero_residual=True, balance=balance).control == \
+        BaseControl(*pd_only)
+    assert BaseControl.from_dict(BaseControl(*trained).as_dict()) == BaseControl(*trained)

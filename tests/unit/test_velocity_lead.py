@@ -1,13 +1,13 @@
-"""The velocity lead of DynamicsNet's base targets (HumanoidEnv.base_targets, lead=True): causal
-target rates, the offset (kd / kp) · θ̇*, and what it is for — without it the actuators'
-damping brakes a walking humanoid behind its reference."""
+"""The velocity lead of DynamicsNet's base targets (HumanoidEnv.base_targets with
+BaseControl.velocity_lead): causal target rates, the offset (kd / kp) · θ̇*, and what it is
+for — without it the actuators' damping brakes a walking humanoid behind its reference."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
-from services.dynamics.env import HumanoidEnv
+from services.dynamics.env import BaseControl, HumanoidEnv
 from services.dynamics.reference import Reference
 from services.motion.activities import Stand, Walk
 from services.motion.gait_params import GaitParams, Subject
@@ -45,8 +45,8 @@ def _truncated(ref: Reference, n: int):
 def test_lead_offsets_are_kd_over_kp_times_the_target_rate(walk: Reference) -> None:
     env = HumanoidEnv(walk.height_m, walk.mass_kg)
     env.reset(walk, 100)
-    lead = env.base_targets(walk, 101, balance=False, lead=True)
-    plain = env.base_targets(walk, 101, balance=False)
+    lead = env.base_targets(walk, 101, BaseControl(balance=False, velocity_lead=True))
+    plain = env.base_targets(walk, 101, BaseControl(balance=False, velocity_lead=False))
     np.testing.assert_allclose(lead - plain, env.spec.kd / env.spec.kp * walk.target_rates[101],
                                atol=1e-12)
     np.testing.assert_array_equal(plain, walk.targets[101])
@@ -56,12 +56,13 @@ def _forward_lag(walk: Reference, lead: bool, starts: np.ndarray, frames: int = 
     """Mean forward speed of the simulated pelvis minus the reference's, `frames` steps after
     reference-state init at each start (m/s; negative: the humanoid falls behind)."""
     env = HumanoidEnv(walk.height_m, walk.mass_kg)
+    control = BaseControl(balance=True, velocity_lead=lead)
     qvel = walk.truth_qvel
     out = []
     for s in starts:
         env.reset(walk, int(s))
         for k in range(1, frames + 1):
-            state = env.step(env.base_targets(walk, int(s) + k, balance=True, lead=lead)).state
+            state = env.step(env.base_targets(walk, int(s) + k, control)).state
         v = qvel[int(s) + frames, :2]
         out.append(float((state.root_lin_vel[:2] - v) @ (v / np.linalg.norm(v))))
     return float(np.mean(out))
