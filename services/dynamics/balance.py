@@ -2,21 +2,21 @@
 
 PD tracking alone cannot keep a floating-base humanoid upright: the root is unactuated, so
 every correction of its pose has to come from the feet pushing on the ground. Once per control
-step this module computes joint torques that make the stance legs do that:
-
-The stance feet are those touching the floor in the simulation *and* loaded by the person
-(the insole's contact at that frame): a foot the insole reports lifted gets no share of the
-weight even while the simulated one still touches, so the humanoid lets go of it when the
-person did (40 unseen sessions, the shipped policy: G-MPJPE 551 -> 500 mm, vGRF error 21.6 ->
-20.5 % BW, sliding 4.08 -> 3.97 mm/frame, frames simulated 87.7 -> 87.5 %; it was trained with
-simulated contact alone).
+step this module computes joint torques that make the stance legs do that. The stance feet are
+those touching the floor in the simulation *and* loaded by the person (the insole's contact at
+that frame; without insoles the simulation's alone): a foot the insole reports lifted gets no
+share of the weight even while the simulated one still touches, so the humanoid lets go of it
+when the person did (40 unseen sessions, the shipped policy: G-MPJPE 551 -> 500 mm, vGRF error
+21.6 -> 20.5 % BW, sliding 4.08 -> 3.97 mm/frame, frames simulated 87.7 -> 87.5 %; it was
+trained with simulated contact alone).
 
 1. Weight support (a Jacobian-transpose "virtual wrench"): the generalised force the root
    needs (its bias — gravity and Coriolis — from `mj_rne`, plus an optional PD on the root's
    position relative to the stance feet) is produced by ground wrenches on the stance feet,
-   J_c,rootᵀ λ = W by weighted least squares (load split as the insoles' vGRF), kept physical
-   (vertical force ≥ 0, friction cone, centre of pressure within the foot); the joints carry
-   them: τ = bias_joints − J_c,jointsᵀ λ. Swing limbs get plain gravity compensation.
+   J_c,rootᵀ λ = W by weighted least squares (load split as the insoles' vGRF, or equally
+   without insoles), kept physical (vertical force ≥ 0, friction cone, centre of pressure
+   within the foot); the joints carry them: τ = bias_joints − J_c,jointsᵀ λ. Swing limbs get
+   plain gravity compensation.
 2. Root orientation: a PD torque on the pelvis towards the estimate's root rotation, applied
    through the stance hips (their reaction goes down the stance legs to the ground).
 
@@ -86,12 +86,16 @@ class BalanceAssist:
         m, d, g = self.model, self.data, self.gains
         mujoco.mj_rne(m, d, 0, self._bias)
         tau = self._bias[self._hinges].copy()  # gravity (and Coriolis) compensation
-        stance = [i for i in range(2) if contact[i] > 0.5 and ref.insole_contact[t, i] > 0.5]
+        loaded = ref.insole_contact[t] > 0.5 if ref.has_insoles else np.ones(2, dtype=bool)
+        stance = [i for i in range(2) if contact[i] > 0.5 and loaded[i]]
         if not stance:
             return tau
-        share = np.clip(ref.insole_grf[t], 1.0, None)[stance]
-        share = np.clip(share / share.sum(), 0.1, 1.0)
-        share = share / share.sum()
+        if ref.has_insoles:
+            share = np.clip(ref.insole_grf[t], 1.0, None)[stance]
+            share = np.clip(share / share.sum(), 0.1, 1.0)
+            share = share / share.sum()
+        else:  # without insoles the stance feet share the load equally
+            share = np.full(len(stance), 1.0 / len(stance))
         # Weight support: a desired generalised force on the root (its bias, and a correction
         # of its position relative to the stance feet), produced by ground wrenches on the
         # stance feet: W = Σ Aᵢ λᵢ by weighted least squares, then kept physical.

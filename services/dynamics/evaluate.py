@@ -2,8 +2,9 @@
 
 (a) kinematic baseline: KinematicsNet with integrated root velocity, no physics;
 (b) PD tracking of the estimate with zero residual, plus fall recovery;
-(c) the full policy plus fall recovery; (d) (c) with the insole inputs masked (KinematicsNet
-trained without insoles, and the policy's insole inputs zeroed).
+(c) the full policy plus fall recovery; (d) (c) without insoles (KinematicsNet trained without
+them, the policy's insole inputs zeroed, and the balance feedforward and the recovery without
+insole signals: `Reference.has_insoles`).
 Predictions are aligned to the truth in xy at the first frame.
 """
 

@@ -205,9 +205,10 @@ class Reference:
     local_quat: np.ndarray  # (T, 24, 4)
     key_vel: np.ndarray  # (T, 6, 3)
     sensors: np.ndarray  # (T, 57) float32
-    insole_grf: np.ndarray  # (T, 2) N
-    insole_cop: np.ndarray  # (T, 2, 2) m
-    insole_contact: np.ndarray  # (T, 2)
+    # the insoles' signals; None for a reference without insoles (their ablation)
+    insole_grf: np.ndarray | None  # (T, 2) N
+    insole_cop: np.ndarray | None  # (T, 2, 2) m
+    insole_contact: np.ndarray | None  # (T, 2)
     truth: Truth | None = None
     name: str = ""
 
@@ -227,11 +228,20 @@ class Reference:
             _array("local_quat", self.local_quat, (T, NUM_JOINTS, 4)))
         self.key_vel = _array("key_vel", self.key_vel, (T, len(KEY_JOINTS), 3))
         self.sensors = _array("sensors", self.sensors, (T, NUM_INPUTS)).astype(np.float32)
-        self.insole_grf = _array("insole_grf", self.insole_grf, (T, 2))
-        self.insole_cop = _array("insole_cop", self.insole_cop, (T, 2, 2))
-        self.insole_contact = _array("insole_contact", self.insole_contact, (T, 2))
+        insoles = [self.insole_grf, self.insole_cop, self.insole_contact]
+        if any(a is None for a in insoles) and not all(a is None for a in insoles):
+            raise ValueError("insole_grf, insole_cop and insole_contact are given together or "
+                             "not at all")
+        if self.has_insoles:
+            self.insole_grf = _array("insole_grf", self.insole_grf, (T, 2))
+            self.insole_cop = _array("insole_cop", self.insole_cop, (T, 2, 2))
+            self.insole_contact = _array("insole_contact", self.insole_contact, (T, 2))
         if self.truth is not None and self.truth.num_frames != T:
             raise ValueError(f"truth has {self.truth.num_frames} frames, the estimate {T}")
+
+    @property
+    def has_insoles(self) -> bool:
+        return self.insole_contact is not None
 
     # -- constructors ------------------------------------------------------------------------
 
@@ -239,7 +249,9 @@ class Reference:
     def from_estimate(cls, estimate: KinematicEstimate, session: Session, *,
                       with_truth: bool = True, mask_insoles: bool = False,
                       name: str = "") -> Reference:
-        """From KinematicsNet's estimate of a 60 Hz session; truth from its truth_* arrays."""
+        """From KinematicsNet's estimate of a 60 Hz session; truth from its truth_* arrays.
+        `mask_insoles`: a reference without insoles (zeroed in the policy's sensor inputs, and
+        no insole signals for the balance feedforward or the recovery)."""
         from services.kinematics.features import session_features
 
         if abs(float(estimate.fps) - float(session.fps)) > 1e-6 * session.fps:
@@ -250,8 +262,10 @@ class Reference:
                    joint_rel=estimate.joint_rel, global_quat=estimate.global_quat,
                    local_quat=estimate.local_quat, key_vel=estimate.key_vel,
                    sensors=session_features(session, mask_insoles=mask_insoles),
-                   insole_grf=session.insole_grf, insole_cop=session.insole_cop,
-                   insole_contact=session.insole_contact, truth=truth, name=name)
+                   insole_grf=None if mask_insoles else session.insole_grf,
+                   insole_cop=None if mask_insoles else session.insole_cop,
+                   insole_contact=None if mask_insoles else session.insole_contact,
+                   truth=truth, name=name)
 
     @classmethod
     def from_motion(cls, motion: Motion, *, name: str = "") -> Reference:

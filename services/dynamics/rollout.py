@@ -11,7 +11,8 @@ init in training puts it; a 5 cm drop instead, measured on 40 unseen sessions, c
 the frames simulated). Frames s+1..t, and any frames after the reset before a foot touches
 down, are replaced by the cached estimate placed on that trajectory and marked `source` = 1
 (recovered); simulated frames are 0.
-During recovered frames torques are zero and the GRF is the insoles' vertical force.
+During recovered frames torques are zero and the GRF and contact are the insoles' (without
+insoles, `recovery_contact`: the feet the estimate holds still share the body weight).
 """
 
 from __future__ import annotations
@@ -49,6 +50,20 @@ class RecoveryConfig:
 
 # no balance feedforward, no velocity lead: the base of checkpoints that predate both
 _PLAIN = BaseControl(balance=False, velocity_lead=False)
+
+
+# without insoles, a foot the estimate moves slower than this (horizontally) is taken to stand:
+# walking swing feet move at 2-4 m/s, standing ones at ~0
+STILL_FOOT_MPS = 0.3
+
+
+def recovery_contact(ref: Reference, k: slice) -> np.ndarray:
+    """Foot contact (n, 2) 0/1 of recovered frames k: the insoles', or without insoles the
+    feet the estimate holds still (STILL_FOOT_MPS)."""
+    if ref.has_insoles:
+        return ref.insole_contact[k]
+    feet = ref.key_vel[k][:, list(FOOT_KEYS), :2]
+    return (np.linalg.norm(feet, axis=-1) < STILL_FOOT_MPS).astype(np.float64)
 
 
 class DynamicsNet:
@@ -192,6 +207,7 @@ def rollout(ref: Reference, net: DynamicsNet, cfg: RecoveryConfig | None = None,
     # the discriminator to matter.
     recent = [{k: np.array(v) for k, v in state.amp_inputs().items()}] * WINDOW
     est_root = ref.est_root_pos  # integrated estimate: only its displacements are used
+    weight = ref.mass_kg * 9.81
 
     def place(k: slice, anchor: int) -> None:
         """Frames k become the cached estimate, on the path continuing from frame anchor."""
@@ -201,8 +217,13 @@ def rollout(ref: Reference, net: DynamicsNet, cfg: RecoveryConfig | None = None,
         rec.a["joint_pos"][k] = skel.fk(ref.local_quat[k], root)[0]
         rec.a["torque"][k] = 0.0
         rec.a["grf"][k] = 0.0
-        rec.a["grf"][k, :, 2] = ref.insole_grf[k]
-        rec.a["contact"][k] = ref.insole_contact[k]
+        contact = recovery_contact(ref, k)
+        rec.a["contact"][k] = contact
+        if ref.has_insoles:
+            rec.a["grf"][k, :, 2] = ref.insole_grf[k]
+        else:  # the weight shared by the feet taken to stand
+            n = contact.sum(axis=1, keepdims=True)
+            rec.a["grf"][k, :, 2] = np.where(n > 0, contact * weight / np.maximum(n, 1), 0.0)
         rec.recovered(k)
 
     settle = max(1, int(round(cfg.settle_s * ref.fps)))
@@ -234,7 +255,7 @@ def rollout(ref: Reference, net: DynamicsNet, cfg: RecoveryConfig | None = None,
         place(slice(s + 1, t + 1), s)
         qpos = hum.pose_to_qpos(ref.local_quat[t], rec.a["root_pos"][t])
         qvel = ref.est_qvel[t].copy()
-        stance = ref.insole_contact[t] > 0.5
+        stance = recovery_contact(ref, slice(t, t + 1))[0] > 0.5
         if stance.any():  # the contact foot stays put: remove its velocity from the root's
             foot = ref.key_vel[t, [FOOT_KEYS[i] for i in np.flatnonzero(stance)]].mean(axis=0)
             qvel[hum.QVEL_ROOT_LIN] -= foot

@@ -64,6 +64,10 @@ def test_a_foot_the_insole_reports_lifted_carries_no_weight() -> None:
     assert np.abs(one - both).max() > 1.0  # N·m: the load moved
     nobody = env.balance.torques(ref, 1, np.array([0.0, 1.0]))  # left off the floor in sim
     assert np.allclose(nobody, env.balance.torques(ref, 1, np.zeros(2)))  # gravity comp only
+    object.__setattr__(ref, "insole_contact", None)  # no insoles: the simulation decides
+    object.__setattr__(ref, "insole_grf", None)
+    object.__setattr__(ref, "insole_cop", None)
+    assert np.abs(env.balance.torques(ref, 1, np.ones(2)) - one).max() > 1.0
 
 
 def test_lipm_path_has_its_zmp_on_the_given_centre_of_pressure() -> None:

@@ -102,3 +102,28 @@ def test_load_takes_the_base_control_as_trained(tmp_path, controller, balance, t
     assert DynamicsNet.load(path, zero_residual=True, balance=balance).control == \
         BaseControl(*pd_only)
     assert BaseControl.from_dict(BaseControl(*trained).as_dict()) == BaseControl(*trained)
+
+
+def _without_insoles(ref: Reference) -> Reference:
+    keep = ("fps", "height_m", "mass_kg", "joint_rel", "global_quat", "local_quat", "key_vel",
+            "sensors", "truth", "name")
+    return Reference(**{k: getattr(ref, k) for k in keep}, insole_grf=None, insole_cop=None,
+                     insole_contact=None)
+
+
+def test_a_reference_without_insoles_never_reads_them(ref, net):
+    bare = _without_insoles(ref)
+    assert not bare.has_insoles and ref.has_insoles
+    out = rollout(bare, net, force_fall_at=90)
+    rec = out["source"] == 1
+    assert rec.any() and np.isfinite(out["grf"]).all()
+    # recovered frames: the feet the estimate holds still carry the body weight between them
+    c = out["contact"][rec]
+    total = out["grf"][rec, :, 2].sum(axis=1)
+    mg = ref.mass_kg * 9.81
+    assert np.allclose(total[c.sum(1) > 0], mg, rtol=1e-4)
+    assert np.all(out["grf"][rec, :, 2][c == 0] == 0.0)
+    with pytest.raises(ValueError, match="together"):
+        Reference(**{k: getattr(bare, k) for k in ("fps", "height_m", "mass_kg", "joint_rel",
+                     "global_quat", "local_quat", "key_vel", "sensors")},
+                  insole_grf=ref.insole_grf, insole_cop=None, insole_contact=None)
