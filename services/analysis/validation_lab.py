@@ -17,6 +17,11 @@ every stage but dynamics), and scored:
 * hip, knee, ankle sagittal angles (clinical_angles) against the lab model's, RMSE in
   degrees; joint moments per kg against the lab's, RMSE in N·m/kg (needs simulated torques).
 
+The simulation is chaotic: the same recording started a few frames later can fall at other
+moments and take other strides. Each gait-lab recording is therefore also run from
+START_OFFSETS_S later starts (`trim_start`), and the spread of the scores over all starts is
+reported beside the first run's.
+
 The gaitmap recording (real foot IMUs, no plates, no pelvis) is scored on contact timing and
 foot trajectory: per labelled stride (mid-stance to mid-stance) the stride length error and
 the RMSE of the foot path (start-aligned) against the foot markers; the IMU-only
@@ -47,6 +52,9 @@ ACCEPTANCE = {"speed_err_pct": 5.0, "cadence_err_pct": 5.0, "stride_length_err_p
               "vgrf_rmse_pct_bw": 12.0, "ic_err_ms": 50.0, "to_err_ms": 50.0}
 GAIT_KEYS = {"speed_mps": "speed_err_pct", "cadence_spm": "cadence_err_pct",
              "stride_length_m": "stride_length_err_pct"}
+START_OFFSETS_S = (0.15, 0.3, 0.45, 0.6)
+SPREAD_KEYS = ("frames_simulated_pct", "speed_err_pct", "cadence_err_pct",
+               "stride_length_err_pct", "vgrf_rmse_pct_bw")
 
 
 def realdata_dir() -> Path:
@@ -232,6 +240,8 @@ def score(session: Session, pred: dict[str, np.ndarray]) -> dict[str, Any]:
     err = np.linalg.norm(root - truth_root, axis=-1)
     out["pelvis_err_m"] = float(err.mean())
     out["pelvis_err_end_m"] = float(err[-1])
+    out["frames_simulated_pct"] = (100.0 * float((np.asarray(pred["source"][:T]) < 0.5).mean())
+                                   if "source" in pred else None)
     p_gait = analyse({k: np.asarray(v)[:T] if np.ndim(v) else v for k, v in pred.items()},
                      subject)
     t_gait = analyse({k: v[:T] if np.ndim(v) else v for k, v in _truth_arrays(session).items()},
@@ -280,6 +290,30 @@ def score(session: Session, pred: dict[str, np.ndarray]) -> dict[str, Any]:
             if np.isfinite(d).any():
                 out[f"{joint}_moment_rmse"] = float(np.sqrt(np.nanmean(d ** 2)))
     return out
+
+
+def trim_start(session: Session, frames: int) -> Session:
+    """The session from frame `frames` on: time restarts at 0, per-frame truth arrays are cut
+    and the truth events (time s, side, kind) shifted, those before the new start dropped."""
+    T = session.num_frames
+    if not 0 <= frames < T:
+        raise ValueError(f"cannot start at frame {frames} of a {T}-frame session")
+    truth: dict[str, np.ndarray] = {}
+    for key, v in session.truth.items():
+        if key == "truth_events":
+            ev = np.array(v, dtype=float)
+            ev[:, 0] -= frames / session.fps
+            truth[key] = ev[ev[:, 0] >= 0.0]
+        elif np.ndim(v) and np.shape(v)[0] == T:
+            truth[key] = v[frames:]
+        else:
+            truth[key] = v
+    return Session(time=session.time[frames:] - session.time[frames],
+                   imu_ori=session.imu_ori[frames:], imu_acc=session.imu_acc[frames:],
+                   insole_grf=session.insole_grf[frames:],
+                   insole_cop=session.insole_cop[frames:],
+                   insole_contact=session.insole_contact[frames:], meta=session.meta,
+                   truth=truth)
 
 
 def import_fidelity(session: Session) -> dict[str, Any]:
@@ -351,13 +385,16 @@ class Row:
     notes: str = ""
     stages: list[str] = field(default_factory=list)
     error: str = ""
+    starts: list[dict[str, Any]] = field(default_factory=list)  # scores of the later starts
 
 
 def evaluate(recordings: list[Recording],
              predict: Callable[[Path], PlatformRun] | None = None,
-             workdir: Path | None = None) -> list[Row]:
-    """Import, run (`predict`, default `run_platform`) and score each recording; failures
-    are recorded in the rows, not raised."""
+             workdir: Path | None = None,
+             start_offsets_s: tuple[float, ...] = START_OFFSETS_S) -> list[Row]:
+    """Import, run (`predict`, default `run_platform`) and score each recording, and each
+    gait-lab recording again from each later start in `start_offsets_s`; failures are
+    recorded in the rows, not raised."""
     predict = predict or run_platform
     rows = []
     with tempfile.TemporaryDirectory() as tmp:
@@ -385,6 +422,14 @@ def evaluate(recordings: list[Recording],
             if run.note:
                 row.notes += f"; {run.note}"
             row.scores = (score_gaitmap if rec.kind == "gaitmap" else score)(session, run.arrays)
+            if rec.kind != "gaitmap":
+                for k, offset in enumerate(start_offsets_s):
+                    later = trim_start(session, int(round(offset * session.fps)))
+                    p = write_session(later, work / f"{_slug(rec.name)}_start{k + 1}.npz")
+                    try:
+                        row.starts.append(score(later, predict(p).arrays))
+                    except Exception as e:  # noqa: BLE001 (reported with the spread)
+                        row.notes += f"; start +{offset:g} s not run: {type(e).__name__}: {e}"
             rows.append(row)
     return rows
 
@@ -425,12 +470,46 @@ def _summary(rows: list[Row]) -> list[str]:
         if vals:
             out.append(f"* {what} timing: {min(vals):.0f}–{max(vals):.0f} ms mean error "
                        f"(limit {ACCEPTANCE[key]:g} ms).")
+    means = {key: [float(np.mean(v)) for r in real if (v := [
+        x for x in (sc.get(key) for sc in [r.scores, *r.starts]) if x is not None])]
+        for key in SPREAD_KEYS}
+    if any(r.starts for r in real) and all(means.values()):
+        out.append(f"* averaged over the {len(START_OFFSETS_S) + 1} starts of each real recording "
+                   "(\"started later\" below): " + ", ".join(
+                       f"{what} {min(means[key]):.1f}–{max(means[key]):.1f} %"
+                       for key, what in (("frames_simulated_pct", "frames simulated"),
+                                         ("speed_err_pct", "speed error"),
+                                         ("cadence_err_pct", "cadence error"),
+                                         ("stride_length_err_pct", "stride error")))
+                   + f", vGRF {min(means['vgrf_rmse_pct_bw']):.1f}–"
+                   f"{max(means['vgrf_rmse_pct_bw']):.1f} % BW RMSE.")
     vgrf = [r.scores["vgrf_rmse_pct_bw"] for r in real
             if r.scores.get("vgrf_rmse_pct_bw") is not None]
     out.append(f"* vGRF against the plates: {min(vgrf):.1f}–{max(vgrf):.1f} % BW RMSE."
                if vgrf else "* vGRF against the plates: not available (no simulated frame on a "
                "plate).")
     return [*out, ""]
+
+
+def _spread(lab: list[Row]) -> list[str]:
+    """The table of scores over all starts: mean (min–max) per recording."""
+    rows = [r for r in lab if r.starts and not r.error]
+    if not rows:
+        return []
+    offsets = ", ".join(f"{o:g}" for o in START_OFFSETS_S)
+    out = ["", "### The same recordings started later", "",
+           f"Each recording run again from {offsets} s after its first frame (the import "
+           "unchanged, the platform started there): mean (min–max) over the "
+           f"{len(START_OFFSETS_S) + 1} starts. A single run above is one draw from these.",
+           "", "| recording | starts | frames simulated % | speed err % | cadence err % "
+           "| stride err % | vGRF RMSE %BW |", "|---|---|---|---|---|---|---|"]
+    for r in rows:
+        cells = []
+        for key in SPREAD_KEYS:
+            v = [x for x in (sc.get(key) for sc in [r.scores, *r.starts]) if x is not None]
+            cells.append(f"{np.mean(v):.1f} ({min(v):.1f}–{max(v):.1f})" if v else "—")
+        out.append(f"| {r.recording.name} | {1 + len(r.starts)} | " + " | ".join(cells) + " |")
+    return out
 
 
 def markdown(rows: list[Row], model_version: str = "") -> str:
@@ -516,6 +595,7 @@ def markdown(rows: list[Row], model_version: str = "") -> str:
                 continue
             lines.append(f"| {r.recording.name} | " + " | ".join(
                 _check(s.get(k), v) for k, v in ACCEPTANCE.items()) + " |")
+        lines += _spread(lab)
         lines += ["", "### Import fidelity (the floor under the scores)", "",
                   "The marker-built SMPL segments against the lab model's own angles, and "
                   "the virtual insoles' contact against the lab's events:", "",

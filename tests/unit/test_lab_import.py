@@ -325,3 +325,22 @@ def test_eval_lab_command_writes_the_report(synthetic, tmp_path, monkeypatch):
     md = out.read_text()
     assert "| walk |" in md and "Acceptance" in md and "DynamicsNet weights" in md
     assert "pass" in md and "stand-in platform" in md
+    # every recording also ran from the later starts, and their spread is reported
+    assert "started later" in md and f"| walk | {len(vl.START_OFFSETS_S) + 1} |" in md
+
+
+def test_a_session_started_later_keeps_its_truth_in_step(synthetic):
+    from services.analysis.validation_lab import trim_start
+
+    s = lab.lab_session(lab.read_c3d(synthetic[0]))
+    k = 27
+    later = trim_start(s, k)
+    assert later.num_frames == s.num_frames - k and later.time[0] == 0.0
+    np.testing.assert_array_equal(later.truth["truth_root_pos"], s.truth["truth_root_pos"][k:])
+    np.testing.assert_array_equal(later.insole_grf, s.insole_grf[k:])
+    ev, ev0 = later.truth["truth_events"], s.truth["truth_events"]
+    kept = ev0[ev0[:, 0] >= k / s.fps]
+    np.testing.assert_allclose(ev[:, 0], kept[:, 0] - k / s.fps)
+    np.testing.assert_array_equal(ev[:, 1:], kept[:, 1:])
+    with pytest.raises(ValueError, match="cannot start"):
+        trim_start(s, s.num_frames)
