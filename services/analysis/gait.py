@@ -324,6 +324,12 @@ def analyse(arrays: Mapping[str, Any], subject: Any = None) -> dict[str, Any]:
                      "stepping, or too short a walk)")
     if moments is None:
         notes.append("joint moments need simulated torques and the subject's mass")
+    if "source" in a and (a["source"] > 0.5).any():
+        rec = a["source"] > 0.5
+        falls = int(rec[0]) + int((rec[1:] & ~rec[:-1]).sum())
+        notes.append(f"the physics simulation fell {falls} time(s): {100 * rec.mean():.0f} % "
+                     "of the frames are the kinematic estimate (recovered), where the GRF is "
+                     "the insoles' and no joint torque is simulated")
     out: dict[str, Any] = {
         "subject": {"height_m": height, "mass_kg": mass},
         "fps": fps,

@@ -191,6 +191,17 @@ def test_moments_curves_from_torques(walk):
     recovered = np.ones(T)
     assert analyse({**walk, "torque": torque, "source": recovered}, {"mass_kg": 70.0})[
         "moments"]["knee"]["extension"]["left"]["n"] == 0
+    assert not any("fell" in n for n in r["notes"])  # all simulated: nothing to say
+
+
+def test_recovered_frames_are_named_in_the_notes(walk):
+    T = walk["root_pos"].shape[0]
+    source = np.zeros(T)
+    source[10:40] = 1.0
+    source[100:130] = 1.0
+    notes = analyse({**walk, "source": source}, SUBJECT)["notes"]
+    want = f"fell 2 time(s): {100 * 60 / T:.0f} % of the frames"
+    assert any(want in n for n in notes), notes
 
 
 def test_events_from_contact_and_matching():
