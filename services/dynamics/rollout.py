@@ -9,7 +9,8 @@ estimate, the root velocity has the contact foot's velocity subtracted, and the 
 lowered or lifted so its lowest foot point touches the floor (as the estimate's reference-state
 init in training puts it; a 5 cm drop instead, measured on 40 unseen sessions, cost 3.8 % of
 the frames simulated). Frames s+1..t, and any frames after the reset before a foot touches
-down, are replaced by the cached estimate placed on that trajectory and marked `source` = 1
+down, are replaced by the cached estimate placed on that trajectory (horizontally; vertically
+it stands on the floor on its contact frames, `_floor_offsets`) and marked `source` = 1
 (recovered); simulated frames are 0.
 During recovered frames torques are zero and the GRF and contact are the insoles' (without
 insoles, `recovery_contact`: the feet the estimate holds still share the body weight).
@@ -32,6 +33,7 @@ from services.dynamics.env import BaseControl, HumanoidEnv
 from services.dynamics.policy import ActorCritic
 from services.dynamics.reference import Reference
 from services.dynamics.state_difference import SimState
+from services.motion.soles import sole_world
 
 RESULT_KEYS = ("root_pos", "joint_quat", "joint_pos", "torque", "grf", "contact", "source")
 ROOT_KEY = KEY_JOINTS.index(0)
@@ -64,6 +66,19 @@ def recovery_contact(ref: Reference, k: slice) -> np.ndarray:
         return ref.insole_contact[k]
     feet = ref.key_vel[k][:, list(FOOT_KEYS), :2]
     return (np.linalg.norm(feet, axis=-1) < STILL_FOOT_MPS).astype(np.float64)
+
+
+def _floor_offsets(soles: np.ndarray, contact: np.ndarray) -> np.ndarray:
+    """Vertical shifts (n,) that put recovered frames on the floor: on a frame with a foot in
+    contact its lowest sole point (soles (n, 2, 3, 3), motion.soles.sole_world) goes to z = 0;
+    frames without contact get the shift interpolated between their neighbours (held at the
+    ends; none when no frame has contact)."""
+    low = soles[..., 2].min(axis=(1, 2))
+    on = contact.max(axis=1) > 0.5
+    if not on.any():
+        return np.zeros(low.shape[0])
+    frames = np.arange(low.shape[0])
+    return np.interp(frames, frames[on], -low[on])
 
 
 class DynamicsNet:
@@ -210,14 +225,19 @@ def rollout(ref: Reference, net: DynamicsNet, cfg: RecoveryConfig | None = None,
     weight = ref.mass_kg * 9.81
 
     def place(k: slice, anchor: int) -> None:
-        """Frames k become the cached estimate, on the path continuing from frame anchor."""
+        """Frames k become the cached estimate, on the path continuing from frame anchor
+        horizontally and standing on the floor (`_floor_offsets`)."""
+        contact = recovery_contact(ref, k)
         root = rec.a["root_pos"][anchor] - est_root[anchor] + est_root[k]
+        pos, glob = skel.fk(ref.local_quat[k], root)
+        dz = _floor_offsets(sole_world(skel, pos, glob), contact)
+        root[:, 2] += dz
+        pos[..., 2] += dz[:, None]
         rec.a["root_pos"][k] = root
         rec.a["joint_quat"][k] = ref.local_quat[k]
-        rec.a["joint_pos"][k] = skel.fk(ref.local_quat[k], root)[0]
+        rec.a["joint_pos"][k] = pos
         rec.a["torque"][k] = 0.0
         rec.a["grf"][k] = 0.0
-        contact = recovery_contact(ref, k)
         rec.a["contact"][k] = contact
         if ref.has_insoles:
             rec.a["grf"][k, :, 2] = ref.insole_grf[k]

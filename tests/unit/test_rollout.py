@@ -127,3 +127,24 @@ def test_a_reference_without_insoles_never_reads_them(ref, net):
         Reference(**{k: getattr(bare, k) for k in ("fps", "height_m", "mass_kg", "joint_rel",
                      "global_quat", "local_quat", "key_vel", "sensors")},
                   insole_grf=ref.insole_grf, insole_cop=None, insole_contact=None)
+
+
+def test_recovered_frames_stand_on_the_floor(ref, net):
+    from services.body import rotations as rot
+    from services.body.skeleton import Skeleton
+    from services.dynamics.rollout import _floor_offsets
+    from services.motion.soles import sole_world
+
+    soles = np.zeros((4, 2, 3, 3))
+    soles[..., 2] = np.array([0.03, -0.02, 0.10, 0.05])[:, None, None]
+    contact = np.array([[1, 0], [0, 0], [0, 1], [0, 0]], float)
+    np.testing.assert_allclose(_floor_offsets(soles, contact), [-0.03, -0.065, -0.10, -0.10])
+    assert not _floor_offsets(soles, np.zeros((4, 2))).any()
+    out = rollout(ref, net, force_fall_at=90)
+    rec = (out["source"] == 1) & (out["contact"].max(axis=1) > 0.5)
+    assert rec.sum() > 30
+    skel = Skeleton(ref.height_m)
+    glob = skel.fk(rot.quat_normalize(out["joint_quat"][rec].astype(float)),
+                   out["root_pos"][rec].astype(float))[1]
+    low = sole_world(skel, out["joint_pos"][rec].astype(float), glob)[..., 2].min(axis=(1, 2))
+    assert np.abs(low).max() < 1e-3
