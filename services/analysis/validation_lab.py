@@ -173,8 +173,8 @@ def run_platform(session_path: Path) -> PlatformRun:
     from services.settings import get_settings
 
     if (get_settings().weights_dir / "dynamics.pt").exists():
-        result = pipeline.process(session_path)
-        return PlatformRun(result.arrays, pipeline.stage_names())
+        result = pipeline.process(session_path)  # no video: every stage but render
+        return PlatformRun(result.arrays, list(result.timings))
     ctx = pipeline.Context(session_path=Path(session_path))
     ran = []
     for name, fn in pipeline.STAGES:
