@@ -98,9 +98,11 @@ def _dynamics(ctx: Context, progress: StageProgress) -> None:
     out = rollout(ref, shipped_dynamics(), progress=progress)
     ctx.arrays.update(out)
     src = out["source"]
+    from services.analysis.gait import recovered_stretches
+
+    # recoveries: stretches of recovered frames (falls within a second of each other share one)
     ctx.metrics["dynamics"] = {"frames_simulated_pct": round(100 * float((src == 0).mean()), 2),
-                               "recoveries": int(((src[1:] > 0) & (src[:-1] == 0)).sum()
-                                                 + (src[0] > 0))}
+                               "recoveries": recovered_stretches(src)}
 
 
 def _analysis(ctx: Context, progress: StageProgress) -> None:

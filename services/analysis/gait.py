@@ -43,6 +43,7 @@ from services.body.skeleton import (
     REST_OFFSETS,
     TEMPLATE_HEIGHT_M,
 )
+from services.sensors.synth import contact_runs
 
 CYCLE_SAMPLES = 101
 MIN_STRIDE_S, MAX_STRIDE_S = 0.5, 3.0
@@ -125,6 +126,13 @@ def _interp(x: np.ndarray, fps: float, t: np.ndarray | float) -> np.ndarray:
     i0 = np.clip(np.floor(f).astype(int), 0, T - 2)
     w = (f - i0).reshape(np.shape(f) + (1,) * (x.ndim - 1))
     return x[i0] * (1.0 - w) + x[i0 + 1] * w
+
+
+def recovered_stretches(source: np.ndarray) -> int:
+    """Runs of recovered frames (source > 0.5) in a RESULT's `source`. Falls within a second
+    of each other share one run (the second's recovery reaches back before the first reset),
+    so this counts at most the falls."""
+    return len(contact_runs(np.asarray(source) > 0.5))
 
 
 def _wrap(a: float) -> float:
@@ -326,10 +334,10 @@ def analyse(arrays: Mapping[str, Any], subject: Any = None) -> dict[str, Any]:
         notes.append("joint moments need simulated torques and the subject's mass")
     if "source" in a and (a["source"] > 0.5).any():
         rec = a["source"] > 0.5
-        falls = int(rec[0]) + int((rec[1:] & ~rec[:-1]).sum())
-        notes.append(f"the physics simulation fell {falls} time(s): {100 * rec.mean():.0f} % "
-                     "of the frames are the kinematic estimate (recovered), where the GRF is "
-                     "the insoles' and no joint torque is simulated")
+        notes.append(f"the physics simulation fell and was recovered in "
+                     f"{recovered_stretches(rec)} stretch(es): {100 * rec.mean():.0f} % of the "
+                     "frames are the kinematic estimate (recovered), where neither the GRF nor "
+                     "the joint torques are simulated")
     out: dict[str, Any] = {
         "subject": {"height_m": height, "mass_kg": mass},
         "fps": fps,

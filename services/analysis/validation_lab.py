@@ -167,8 +167,9 @@ class PlatformRun:
 
 
 def run_platform(session_path: Path) -> PlatformRun:
-    """services.pipeline on a session; without shipped DynamicsNet weights every stage but
-    dynamics runs (the kinematic baseline: no torques, no simulated GRF, contact = insoles)."""
+    """services.pipeline on a session, without the render stage; without shipped DynamicsNet
+    weights without dynamics too (the kinematic baseline: no torques, no simulated GRF,
+    contact = insoles)."""
     from services import pipeline
     from services.settings import get_settings
 
@@ -178,7 +179,7 @@ def run_platform(session_path: Path) -> PlatformRun:
     ctx = pipeline.Context(session_path=Path(session_path))
     ran = []
     for name, fn in pipeline.STAGES:
-        if name == "dynamics":
+        if name in ("dynamics", pipeline.RENDER_STAGE):
             continue
         fn(ctx, lambda _fraction: None)
         ran.append(name)
@@ -241,7 +242,7 @@ def score(session: Session, pred: dict[str, np.ndarray]) -> dict[str, Any]:
     out["pelvis_err_m"] = float(err.mean())
     out["pelvis_err_end_m"] = float(err[-1])
     out["frames_simulated_pct"] = (100.0 * float((np.asarray(pred["source"][:T]) < 0.5).mean())
-                                   if "source" in pred else None)
+                                   if "source" in pred and "torque" in pred else None)
     p_gait = analyse({k: np.asarray(v)[:T] if np.ndim(v) else v for k, v in pred.items()},
                      subject)
     t_gait = analyse({k: v[:T] if np.ndim(v) else v for k, v in _truth_arrays(session).items()},
@@ -386,6 +387,7 @@ class Row:
     stages: list[str] = field(default_factory=list)
     error: str = ""
     starts: list[dict[str, Any]] = field(default_factory=list)  # scores of the later starts
+    start_offsets_s: list[float] = field(default_factory=list)  # ... and where they started
 
 
 def evaluate(recordings: list[Recording],
@@ -424,10 +426,11 @@ def evaluate(recordings: list[Recording],
             row.scores = (score_gaitmap if rec.kind == "gaitmap" else score)(session, run.arrays)
             if rec.kind != "gaitmap":
                 for k, offset in enumerate(start_offsets_s):
-                    later = trim_start(session, int(round(offset * session.fps)))
-                    p = write_session(later, work / f"{_slug(rec.name)}_start{k + 1}.npz")
                     try:
+                        later = trim_start(session, int(round(offset * session.fps)))
+                        p = write_session(later, work / f"{_slug(rec.name)}_start{k + 1}.npz")
                         row.starts.append(score(later, predict(p).arrays))
+                        row.start_offsets_s.append(offset)
                     except Exception as e:  # noqa: BLE001 (reported with the spread)
                         row.notes += f"; start +{offset:g} s not run: {type(e).__name__}: {e}"
             rows.append(row)
@@ -470,11 +473,10 @@ def _summary(rows: list[Row]) -> list[str]:
         if vals:
             out.append(f"* {what} timing: {min(vals):.0f}–{max(vals):.0f} ms mean error "
                        f"(limit {ACCEPTANCE[key]:g} ms).")
-    means = {key: [float(np.mean(v)) for r in real if (v := [
-        x for x in (sc.get(key) for sc in [r.scores, *r.starts]) if x is not None])]
-        for key in SPREAD_KEYS}
+    means = {key: [float(np.mean(v)) for r in real if (v := _over_starts(r, key))]
+             for key in SPREAD_KEYS}
     if any(r.starts for r in real) and all(means.values()):
-        out.append(f"* averaged over the {len(START_OFFSETS_S) + 1} starts of each real recording "
+        out.append("* averaged over the starts of each real recording "
                    "(\"started later\" below): " + ", ".join(
                        f"{what} {min(means[key]):.1f}–{max(means[key]):.1f} %"
                        for key, what in (("frames_simulated_pct", "frames simulated"),
@@ -491,22 +493,27 @@ def _summary(rows: list[Row]) -> list[str]:
     return [*out, ""]
 
 
+def _over_starts(row: Row, key: str) -> list[float]:
+    """A score of the first run and of every later start, where there is one."""
+    return [x for x in (sc.get(key) for sc in [row.scores, *row.starts]) if x is not None]
+
+
 def _spread(lab: list[Row]) -> list[str]:
     """The table of scores over all starts: mean (min–max) per recording."""
     rows = [r for r in lab if r.starts and not r.error]
     if not rows:
         return []
-    offsets = ", ".join(f"{o:g}" for o in START_OFFSETS_S)
+    offsets = ", ".join(f"{o:g}" for o in sorted({o for r in rows for o in r.start_offsets_s}))
     out = ["", "### The same recordings started later", "",
            f"Each recording run again from {offsets} s after its first frame (the import "
-           "unchanged, the platform started there): mean (min–max) over the "
-           f"{len(START_OFFSETS_S) + 1} starts. A single run above is one draw from these.",
+           "unchanged, the platform started there): mean (min–max) over its starts. A single "
+           "run above is one draw from these.",
            "", "| recording | starts | frames simulated % | speed err % | cadence err % "
            "| stride err % | vGRF RMSE %BW |", "|---|---|---|---|---|---|---|"]
     for r in rows:
         cells = []
         for key in SPREAD_KEYS:
-            v = [x for x in (sc.get(key) for sc in [r.scores, *r.starts]) if x is not None]
+            v = _over_starts(r, key)
             cells.append(f"{np.mean(v):.1f} ({min(v):.1f}–{max(v):.1f})" if v else "—")
         out.append(f"| {r.recording.name} | {1 + len(r.starts)} | " + " | ".join(cells) + " |")
     return out

@@ -3,8 +3,9 @@
 A `Reference` holds, at the control rate (60 Hz), the KinematicsNet estimate (root-relative joint
 positions, global and local rotations, key-joint velocities; all world axes, no global position),
 the raw sensor features the policy sees (`kinematics.features.sensor_features`, 57 per frame),
-the insole arrays, and optionally the `Truth` (root trajectory, local rotations, global joint
-positions, contact). Everything the environment needs per step is precomputed once as arrays
+the insole arrays (None for a reference without insoles: `has_insoles`), and optionally the
+`Truth` (root trajectory, local rotations, global joint positions, contact). Everything the
+environment needs per step is precomputed once as arrays
 (hinge targets, estimate angular velocities, truth velocities, init states), so a step only
 indexes them.
 

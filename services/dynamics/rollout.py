@@ -68,12 +68,12 @@ def recovery_contact(ref: Reference, k: slice) -> np.ndarray:
     return (np.linalg.norm(feet, axis=-1) < STILL_FOOT_MPS).astype(np.float64)
 
 
-def _floor_offsets(soles: np.ndarray, contact: np.ndarray) -> np.ndarray:
+def _floor_offsets(heights: np.ndarray, contact: np.ndarray) -> np.ndarray:
     """Vertical shifts (n,) that put recovered frames on the floor: on a frame with a foot in
-    contact its lowest sole point (soles (n, 2, 3, 3), motion.soles.sole_world) goes to z = 0;
-    frames without contact get the shift interpolated between their neighbours (held at the
-    ends; none when no frame has contact)."""
-    low = soles[..., 2].min(axis=(1, 2))
+    contact its lowest sole point (heights (n, 2, 3) of motion.soles.sole_world's points above
+    the terrain) goes onto the terrain; frames without contact get the shift interpolated
+    between their neighbours (held at the ends; none when no frame has contact)."""
+    low = heights.min(axis=(1, 2))
     on = contact.max(axis=1) > 0.5
     if not on.any():
         return np.zeros(low.shape[0])
@@ -230,7 +230,8 @@ def rollout(ref: Reference, net: DynamicsNet, cfg: RecoveryConfig | None = None,
         contact = recovery_contact(ref, k)
         root = rec.a["root_pos"][anchor] - est_root[anchor] + est_root[k]
         pos, glob = skel.fk(ref.local_quat[k], root)
-        dz = _floor_offsets(sole_world(skel, pos, glob), contact)
+        soles = sole_world(skel, pos, glob)
+        dz = _floor_offsets(soles[..., 2] - env.terrain.height_at(soles[..., :2]), contact)
         root[:, 2] += dz
         pos[..., 2] += dz[:, None]
         rec.a["root_pos"][k] = root
@@ -261,7 +262,7 @@ def rollout(ref: Reference, net: DynamicsNet, cfg: RecoveryConfig | None = None,
             state = env.reset(None, qpos=q, qvel=np.zeros(hum.NV))
         rec.simulated(t, state)
         recent = [*recent[1:], {k: np.array(v) for k, v in state.amp_inputs().items()}]
-        if settle_until > t:  # dropped from the lift after a reset: still recovering
+        if settle_until > t:  # after a reset, until a foot touches down: still recovering
             if state.foot_contact.any():
                 settle_until = 0
             else:

@@ -57,17 +57,18 @@ def test_a_foot_the_insole_reports_lifted_carries_no_weight() -> None:
     env = HumanoidEnv(ref.height_m, ref.mass_kg)
     env.reset(ref, 0)
     both = env.balance.torques(ref, 1, np.ones(2))
-    lifted = np.array(ref.insole_contact)
-    lifted[1, 1] = 0.0  # the right insole reads no load at frame 1
-    object.__setattr__(ref, "insole_contact", lifted)
-    one = env.balance.torques(ref, 1, np.ones(2))
-    assert np.abs(one - both).max() > 1.0  # N·m: the load moved
+    left_only = env.balance.torques(ref, 1, np.array([1.0, 0.0]))  # right off the floor in sim
+    assert np.abs(left_only - both).max() > 1.0  # N·m: the load moved
+    ref.insole_contact = np.array(ref.insole_contact)
+    ref.insole_contact[1, 1] = 0.0  # the right insole reads no load at frame 1
+    # touching in the simulation but lifted by the person: as if it were off the floor
+    np.testing.assert_array_equal(env.balance.torques(ref, 1, np.ones(2)), left_only)
     nobody = env.balance.torques(ref, 1, np.array([0.0, 1.0]))  # left off the floor in sim
     assert np.allclose(nobody, env.balance.torques(ref, 1, np.zeros(2)))  # gravity comp only
-    object.__setattr__(ref, "insole_contact", None)  # no insoles: the simulation decides
-    object.__setattr__(ref, "insole_grf", None)
-    object.__setattr__(ref, "insole_cop", None)
-    assert np.abs(env.balance.torques(ref, 1, np.ones(2)) - one).max() > 1.0
+    ref.insole_contact = ref.insole_grf = ref.insole_cop = None  # no insoles
+    # the simulation decides, with equal shares (the standing insoles load both feet alike)
+    np.testing.assert_allclose(env.balance.torques(ref, 1, np.ones(2)), both, atol=1.0)
+    assert np.abs(env.balance.torques(ref, 1, np.ones(2)) - left_only).max() > 1.0
 
 
 def test_lipm_path_has_its_zmp_on_the_given_centre_of_pressure() -> None:

@@ -13,7 +13,7 @@ from typer.testing import CliRunner
 
 from services.analysis import clinical_angles as ca
 from services.analysis.events import contact_from_events, detect_events, match_events
-from services.analysis.gait import analyse, estimate_height_m
+from services.analysis.gait import analyse, estimate_height_m, recovered_stretches
 from services.analysis.report import format_report
 from services.body import rotations as rot
 from services.body.skeleton import NUM_JOINTS, Skeleton
@@ -197,11 +197,12 @@ def test_moments_curves_from_torques(walk):
 def test_recovered_frames_are_named_in_the_notes(walk):
     T = walk["root_pos"].shape[0]
     source = np.zeros(T)
-    source[10:40] = 1.0
+    source[:40] = 1.0  # from the first frame
     source[100:130] = 1.0
     notes = analyse({**walk, "source": source}, SUBJECT)["notes"]
-    want = f"fell 2 time(s): {100 * 60 / T:.0f} % of the frames"
+    want = f"recovered in 2 stretch(es): {100 * 70 / T:.0f} % of the frames"
     assert any(want in n for n in notes), notes
+    assert recovered_stretches(source) == 2 and recovered_stretches(np.zeros(T)) == 0
 
 
 def test_events_from_contact_and_matching():

@@ -21,7 +21,7 @@ from services.body.skeleton import Skeleton
 from services.cli_analysis import register
 from services.motion.procedural import generate
 from services.sensors import lab, synth
-from services.sensors.format import load_and_validate, validate
+from services.sensors.format import load_and_validate, validate, write_session
 
 SUBJECT = lc.CONTROL_SUBJECT
 RATE, ANALOG_RATE = lc.RATE, lc.ANALOG_RATE
@@ -327,6 +327,41 @@ def test_eval_lab_command_writes_the_report(synthetic, tmp_path, monkeypatch):
     assert "pass" in md and "stand-in platform" in md
     # every recording also ran from the later starts, and their spread is reported
     assert "started later" in md and f"| walk | {len(vl.START_OFFSETS_S) + 1} |" in md
+
+
+def test_a_later_start_that_cannot_run_is_noted_not_raised(synthetic, monkeypatch):
+    from services.analysis import validation_lab as vl
+    from services.sensors.format import load_session
+
+    def fake(path: Path) -> vl.PlatformRun:
+        return vl.PlatformRun(_as_prediction(load_session(path)), ["validate"], "")
+
+    rec = vl.recordings_from_paths([synthetic[0]])
+    rows = vl.evaluate(rec, predict=fake, start_offsets_s=(0.3, 1000.0))
+    assert rows[0].start_offsets_s == [0.3] and len(rows[0].starts) == 1
+    assert "start +1000 s not run" in rows[0].notes
+    assert rows[0].scores["frames_simulated_pct"] is None  # no dynamics: nothing simulated
+
+
+def test_the_kinematic_baseline_runs_without_dynamics_weights(synthetic, tmp_path,
+                                                              monkeypatch):
+    from services.analysis import validation_lab as vl
+    from services.settings import get_settings
+
+    weights = tmp_path / "weights"
+    weights.mkdir()
+    (weights / "kinematics.pt").symlink_to(get_settings().weights_dir / "kinematics.pt")
+    s = lab.lab_session(lab.read_c3d(synthetic[0]))
+    path = write_session(s, tmp_path / "walk.npz")
+    monkeypatch.setenv("GRIP_WEIGHTS_DIR", str(weights))
+    get_settings.cache_clear()
+    try:
+        run = vl.run_platform(path)
+    finally:
+        monkeypatch.delenv("GRIP_WEIGHTS_DIR")
+        get_settings.cache_clear()
+    assert run.stages == ["validate", "kinematics", "analysis"] and "baseline" in run.note
+    assert run.arrays["root_pos"].shape == (s.num_frames, 3)
 
 
 def test_a_session_started_later_keeps_its_truth_in_step(synthetic):

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from services.dynamics.amp import Discriminator
-from services.dynamics.env import OBS_DIM, HumanoidEnv
+from services.dynamics.env import OBS_DIM, BaseControl, HumanoidEnv
 from services.dynamics.policy import ActorCritic
 from services.dynamics.reference import Reference
 from services.dynamics.rollout import RESULT_KEYS, DynamicsNet, RecoveryConfig, rollout
@@ -89,8 +89,6 @@ def test_load_takes_the_base_control_as_trained(tmp_path, controller, balance, t
                                                 pd_only) -> None:
     import torch
 
-    from services.dynamics.env import BaseControl
-
     policy, disc = ActorCritic(OBS_DIM, 69, hidden=(8,)), Discriminator(hidden=(8,))
     ck = {"kind": "dynamics", "policy_config": policy.config, "policy": policy.state_dict(),
           "disc_config": disc.config, "disc": disc.state_dict()}
@@ -104,17 +102,21 @@ def test_load_takes_the_base_control_as_trained(tmp_path, controller, balance, t
     assert BaseControl.from_dict(BaseControl(*trained).as_dict()) == BaseControl(*trained)
 
 
+_ESTIMATE_FIELDS = ("fps", "height_m", "mass_kg", "joint_rel", "global_quat", "local_quat",
+                    "key_vel", "sensors")
+
+
 def _without_insoles(ref: Reference) -> Reference:
-    keep = ("fps", "height_m", "mass_kg", "joint_rel", "global_quat", "local_quat", "key_vel",
-            "sensors", "truth", "name")
-    return Reference(**{k: getattr(ref, k) for k in keep}, insole_grf=None, insole_cop=None,
-                     insole_contact=None)
+    return Reference(**{k: getattr(ref, k) for k in (*_ESTIMATE_FIELDS, "truth", "name")},
+                     insole_grf=None, insole_cop=None, insole_contact=None)
 
 
 def test_a_reference_without_insoles_never_reads_them(ref, net):
     bare = _without_insoles(ref)
     assert not bare.has_insoles and ref.has_insoles
-    out = rollout(bare, net, force_fall_at=90)
+    # the full base (balance feedforward, velocity lead) around a zero residual
+    balanced = DynamicsNet(net.policy, net.disc, zero_residual=True, control=BaseControl())
+    out = rollout(bare, balanced, force_fall_at=90)
     rec = out["source"] == 1
     assert rec.any() and np.isfinite(out["grf"]).all()
     # recovered frames: the feet the estimate holds still carry the body weight between them
@@ -124,8 +126,7 @@ def test_a_reference_without_insoles_never_reads_them(ref, net):
     assert np.allclose(total[c.sum(1) > 0], mg, rtol=1e-4)
     assert np.all(out["grf"][rec, :, 2][c == 0] == 0.0)
     with pytest.raises(ValueError, match="together"):
-        Reference(**{k: getattr(bare, k) for k in ("fps", "height_m", "mass_kg", "joint_rel",
-                     "global_quat", "local_quat", "key_vel", "sensors")},
+        Reference(**{k: getattr(bare, k) for k in _ESTIMATE_FIELDS},
                   insole_grf=ref.insole_grf, insole_cop=None, insole_contact=None)
 
 
@@ -135,11 +136,10 @@ def test_recovered_frames_stand_on_the_floor(ref, net):
     from services.dynamics.rollout import _floor_offsets
     from services.motion.soles import sole_world
 
-    soles = np.zeros((4, 2, 3, 3))
-    soles[..., 2] = np.array([0.03, -0.02, 0.10, 0.05])[:, None, None]
+    heights = np.broadcast_to(np.array([0.03, -0.02, 0.10, 0.05])[:, None, None], (4, 2, 3))
     contact = np.array([[1, 0], [0, 0], [0, 1], [0, 0]], float)
-    np.testing.assert_allclose(_floor_offsets(soles, contact), [-0.03, -0.065, -0.10, -0.10])
-    assert not _floor_offsets(soles, np.zeros((4, 2))).any()
+    np.testing.assert_allclose(_floor_offsets(heights, contact), [-0.03, -0.065, -0.10, -0.10])
+    assert not _floor_offsets(heights, np.zeros((4, 2))).any()
     out = rollout(ref, net, force_fall_at=90)
     rec = (out["source"] == 1) & (out["contact"].max(axis=1) > 0.5)
     assert rec.sum() > 30
