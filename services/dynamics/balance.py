@@ -69,8 +69,7 @@ class BalanceAssist:
         self._kp = np.asarray(kp, dtype=np.float64)
         self._feet = [int(hum.BODY_ID[j]) for j in FOOT_JOINTS]
         self._root = int(hum.BODY_ID[0])
-        self._jacp = np.zeros((3, hum.NV))
-        self._jacr = np.zeros((3, hum.NV))
+        self._jac = np.zeros((2, 6, hum.NV))  # per stance foot: [linear; angular] Jacobian
         self._bias = np.zeros(hum.NV)
         self._M = np.zeros((hum.NV, hum.NV))
         self._hinges = hum.QVEL_HINGE_ADR
@@ -90,10 +89,10 @@ class BalanceAssist:
         stance = [i for i in range(2) if contact[i] > 0.5 and loaded[i]]
         if not stance:
             return tau
-        if ref.has_insoles:
-            share = np.clip(ref.insole_grf[t], 1.0, None)[stance]
-            share = np.clip(share / share.sum(), 0.1, 1.0)
-            share = share / share.sum()
+        if ref.has_insoles:  # (Python floats: numpy's per-call cost on two numbers dominates)
+            load = [max(float(ref.insole_grf[t, i]), 1.0) for i in stance]
+            share = [min(max(x / sum(load), 0.1), 1.0) for x in load]
+            share = np.array(share) / sum(share)
         else:  # without insoles the stance feet share the load equally
             share = np.full(len(stance), 1.0 / len(stance))
         # Weight support: a desired generalised force on the root (its bias, and a correction
@@ -110,10 +109,10 @@ class BalanceAssist:
             mujoco.mj_fullM(m, d, self._M)
             W += self._M[:6, :3] @ acc
         blocks, jac = [], []
-        for i in stance:
-            mujoco.mj_jacBody(m, d, self._jacp, self._jacr, self._feet[i])
-            J = np.vstack([self._jacp, self._jacr])  # (6, nv): foot twist from qvel
-            jac.append(J)
+        for k, i in enumerate(stance):
+            J = self._jac[k]  # (6, nv): foot twist from qvel
+            mujoco.mj_jacBody(m, d, J[:3], J[3:], self._feet[i])
+            jac.append(J[:, self._hinges])
             blocks.append(J[:, :6].T)  # (6, 6): the root rows of Jᵀ
         A = np.hstack(blocks)
         Wt = np.repeat(share, 6)
@@ -128,8 +127,8 @@ class BalanceAssist:
             mh = np.hypot(mom[0], mom[1])
             if mh > lim:
                 mom[:2] *= lim / max(mh, 1e-9)
-            mom[2] = np.clip(mom[2], -lim, lim)
-            tau -= J[:3, self._hinges].T @ f + J[3:, self._hinges].T @ mom
+            mom[2] = min(max(mom[2], -lim), lim)
+            tau -= J[:3].T @ f + J[3:].T @ mom  # J: the hinge columns
         # Root orientation: a torque on the pelvis from the stance hips (their reaction goes
         # down the stance legs to the ground).
         R = d.xmat[self._root].reshape(3, 3)
