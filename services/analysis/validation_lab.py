@@ -44,7 +44,7 @@ from services.analysis import clinical_angles as ca
 from services.analysis.events import SIDES, detect_events, match_events
 from services.analysis.gait import analyse
 from services.analysis.metrics import align_xy, lowpass
-from services.sensors.format import Session, write_session
+from services.sensors.format import SESSION_ARRAYS, Session, write_session
 from services.sensors.synth import GRAVITY, contact_runs
 
 EVENT_TOLERANCE_S = 0.15
@@ -309,12 +309,9 @@ def trim_start(session: Session, frames: int) -> Session:
             truth[key] = v[frames:]
         else:
             truth[key] = v
-    return Session(time=session.time[frames:] - session.time[frames],
-                   imu_ori=session.imu_ori[frames:], imu_acc=session.imu_acc[frames:],
-                   insole_grf=session.insole_grf[frames:],
-                   insole_cop=session.insole_cop[frames:],
-                   insole_contact=session.insole_contact[frames:], meta=session.meta,
-                   truth=truth)
+    arrays = {n: getattr(session, n)[frames:] for n in SESSION_ARRAYS}
+    arrays["time"] = arrays["time"] - session.time[frames]
+    return Session(**arrays, meta=session.meta, truth=truth)
 
 
 def import_fidelity(session: Session) -> dict[str, Any]:
@@ -386,8 +383,7 @@ class Row:
     notes: str = ""
     stages: list[str] = field(default_factory=list)
     error: str = ""
-    starts: list[dict[str, Any]] = field(default_factory=list)  # scores of the later starts
-    start_offsets_s: list[float] = field(default_factory=list)  # ... and where they started
+    starts: dict[float, dict[str, Any]] = field(default_factory=dict)  # offset s: its scores
 
 
 def evaluate(recordings: list[Recording],
@@ -429,8 +425,7 @@ def evaluate(recordings: list[Recording],
                     try:
                         later = trim_start(session, int(round(offset * session.fps)))
                         p = write_session(later, work / f"{_slug(rec.name)}_start{k + 1}.npz")
-                        row.starts.append(score(later, predict(p).arrays))
-                        row.start_offsets_s.append(offset)
+                        row.starts[offset] = score(later, predict(p).arrays)
                     except Exception as e:  # noqa: BLE001 (reported with the spread)
                         row.notes += f"; start +{offset:g} s not run: {type(e).__name__}: {e}"
             rows.append(row)
@@ -495,7 +490,8 @@ def _summary(rows: list[Row]) -> list[str]:
 
 def _over_starts(row: Row, key: str) -> list[float]:
     """A score of the first run and of every later start, where there is one."""
-    return [x for x in (sc.get(key) for sc in [row.scores, *row.starts]) if x is not None]
+    return [x for x in (sc.get(key) for sc in [row.scores, *row.starts.values()])
+            if x is not None]
 
 
 def _spread(lab: list[Row]) -> list[str]:
@@ -503,7 +499,7 @@ def _spread(lab: list[Row]) -> list[str]:
     rows = [r for r in lab if r.starts and not r.error]
     if not rows:
         return []
-    offsets = ", ".join(f"{o:g}" for o in sorted({o for r in rows for o in r.start_offsets_s}))
+    offsets = ", ".join(f"{o:g}" for o in sorted({o for r in rows for o in r.starts}))
     out = ["", "### The same recordings started later", "",
            f"Each recording run again from {offsets} s after its first frame (the import "
            "unchanged, the platform started there): mean (min–max) over its starts. A single "

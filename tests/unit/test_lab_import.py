@@ -338,7 +338,7 @@ def test_a_later_start_that_cannot_run_is_noted_not_raised(synthetic, monkeypatc
 
     rec = vl.recordings_from_paths([synthetic[0]])
     rows = vl.evaluate(rec, predict=fake, start_offsets_s=(0.3, 1000.0))
-    assert rows[0].start_offsets_s == [0.3] and len(rows[0].starts) == 1
+    assert list(rows[0].starts) == [0.3]
     assert "start +1000 s not run" in rows[0].notes
     assert rows[0].scores["frames_simulated_pct"] is None  # no dynamics: nothing simulated
 
