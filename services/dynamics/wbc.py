@@ -41,6 +41,7 @@ from services.body import humanoid as hum
 from services.body.skeleton import FOOT_JOINTS
 from services.dynamics.com_path import feasible_com
 from services.dynamics.contact_plan import ContactPlan
+from services.dynamics.footholds import Footholds
 from services.dynamics.wbc_config import (
     ACTION_DIM,
     ACTION_LAYOUT,
@@ -55,11 +56,17 @@ __all__ = ["ACTION_DIM", "ACTION_LAYOUT", "WbcGains", "WbcResidual", "WbcStats",
 
 FRICTION = 0.7  # pyramid coefficient, under the floor's 1.0 (the pyramid is inside the cone)
 MIN_CORNER_FORCE_N = 5.0
-SOLE_INSET = 0.25
+SOLE_INSET = 0.10
 LIMIT_MARGIN = 0.03  # rad kept from every joint limit
 FLAT_COS = math.cos(math.radians(5.0))  # a stance foot tilted less than this is flat
+# a flat stance foot is down on its whole sole when both boxes reach within this of the floor
+# (the soft contacts leave a box that carries little load a millimetre or two above it)
+SOLE_GAP_M = 0.005
 CAPTURE_DEADBAND_M = 0.03
 CAPTURE_MAX_M = 0.30
+# a foot the plan puts in stance that is off the floor is driven below it at this speed
+SEEK_DEPTH_M = 0.02
+SEEK_MPS = 0.2
 MAX_CORNER_FORCE = 20.0  # quarter body weights
 _EQ = 5  # daqp's sense flag of an equality row
 _BIG = 1e9
@@ -111,6 +118,7 @@ class WholeBodyController:
         self._plan: ContactPlan | None = None  # the plan `prepare` was run for
         self._supported: set[int] = set()  # stance feet flat on the floor
         self._pins = np.zeros((2, 2))  # where each flat foot settled, horizontally
+        self.footholds = Footholds(control_dt)
 
     # -- kinematic helpers -------------------------------------------------------------------
 
@@ -130,8 +138,14 @@ class WholeBodyController:
         R = self.d.geom_xmat[geom].reshape(3, 3)
         return self.d.geom_xpos[geom] + (_BOTTOM * self.m.geom_size[geom]) @ R.T
 
-    def _flat(self, side: int) -> bool:
-        return float(self.d.xmat[self.feet[side]].reshape(3, 3)[2, 2]) > FLAT_COS
+    def _sole_down(self, side: int, contacts: np.ndarray) -> bool:
+        """A touching foot is down on its whole sole: tilted less than 5° and both boxes'
+        lowest bottom corners within SOLE_GAP_M of the floor at its contacts."""
+        if float(self.d.xmat[self.feet[side]].reshape(3, 3)[2, 2]) <= FLAT_COS:
+            return False
+        floor = float(contacts[:, 3].min())
+        return all(float(self._box_bottom(g)[:, 2].min()) < floor + SOLE_GAP_M
+                   for g, _ in self._foot_geoms[side])
 
     def _inset_sole(self, side: int) -> np.ndarray:
         """Rows (body, x, y, z) of a flat stance foot's support points: the sole rectangle's
@@ -163,7 +177,10 @@ class WholeBodyController:
         self.stats.solves += 1
         mujoco.mj_fullM(m, d, self._M)
         h = d.qfrc_bias - d.qfrc_passive
+        if self._plan is not plan:
+            self.prepare(plan)
         stance, swing, corners = self._contact_sets(plan, t)
+        self.footholds.update(plan, t, stance, self._com_plan[t])
         nf = 3 * sum(len(c) for c in corners)
         n = hum.NV + nf
         H = np.zeros((n, n))
@@ -299,6 +316,7 @@ class WholeBodyController:
     def reset(self) -> None:
         """Forget the feet's contact history (after the humanoid is put somewhere new)."""
         self._supported = set()
+        self.footholds.reset()
 
     def prepare(self, plan: ContactPlan) -> None:
         """The plan's centre-of-mass path (mj_comPos of each frame's pose on its root path,
@@ -324,6 +342,7 @@ class WholeBodyController:
         self._root_shift = feasible - com
         self._root_shift[:, 2] = 0.0
         self._root_shift_vel = np.gradient(self._root_shift, 1.0 / plan.fps, axis=0)
+        self.footholds.prepare(plan)
         self._plan = plan
 
     def _centroidal_costs(self, H: np.ndarray, f: np.ndarray, plan: ContactPlan, t: int,
@@ -338,7 +357,9 @@ class WholeBodyController:
         c = d.subtree_com[self.root].copy()
         cdot = d.subtree_linvel[self.root].copy()
         L = d.subtree_angmom[self.root].copy()
-        a_com = (self._com_plan_acc[t] + g.com_kp * (self._com_plan[t] - c)
+        target = self._com_plan[t].copy()
+        target[:2] += self.footholds.shift
+        a_com = (self._com_plan_acc[t] + g.com_kp * (target - c)
                  + g.com_kd * (self._com_plan_vel[t] - cdot))
         nf = 3 * points.shape[0]
         mass = self.weight_n / 9.81
@@ -381,29 +402,27 @@ class WholeBodyController:
         pos = d.contact.pos[:n] if n else np.zeros((0, 3))
         touching = []
         for side in (0, 1):
-            rows, per_box = [], []
+            rows = []
             for geom, body in self._foot_geoms[side]:
                 hit = (geoms == geom).any(axis=1)
-                per_box.append(int(hit.sum()))
-                for p in pos[hit]:
-                    rows.append((body, *p))
-            touching.append((rows, per_box))
-        planned = [bool(plan.stance[t, s]) and bool(touching[s][0]) for s in (0, 1)]
+                rows.extend((body, *p) for p in pos[hit])
+            touching.append(rows)
+        planned = [bool(plan.stance[t, s]) and bool(touching[s]) for s in (0, 1)]
         for s in (0, 1):  # a foot leaves the floor only once the other one carries the body
-            if not planned[s] and touching[s][0] and not planned[1 - s]:
+            if not planned[s] and touching[s] and not planned[1 - s]:
                 planned[s] = True
         stance, swing, corners = [], [], []
         supported: set[int] = set()
         for side in (0, 1):
-            rows, per_box = touching[side]
             if planned[side]:
                 stance.append(side)
-                pts = np.array(rows)
-                if min(per_box) >= 2 and self._flat(side):  # heel and toe box down
+                pts = np.array(touching[side])
+                if self._sole_down(side, pts):  # heel and toe box down
                     pts = self._inset_sole(side)
                     supported.add(side)
                     if side not in self._supported:  # settled flat: pinned here
                         self._pins[side] = d.xpos[self.feet[side], :2]
+                        self.footholds.settled(plan, t, side, self._pins[side])
                 corners.append(pts)
             else:
                 swing.append(side)
@@ -417,7 +436,8 @@ class WholeBodyController:
         xi = p + v / self._omega0
         if self._plan is not plan:
             self.prepare(plan)
-        p_ref = plan.root_pos[t, :2] + self._root_shift[t, :2]  # the balanced path's root
+        p_ref = (plan.root_pos[t, :2] + self._root_shift[t, :2]  # the balanced path's root
+                 + self.footholds.shift)
         v_ref = plan.root_vel[t, :2] + self._root_shift_vel[t, :2]
         xi_ref = p_ref + v_ref / self._omega0
         err = xi - xi_ref
@@ -431,6 +451,7 @@ class WholeBodyController:
             self.prepare(plan)
         d, g = self.d, self.g
         p_t = plan.root_pos[t] + self._root_shift[t] + residual.root
+        p_t[:2] += self.footholds.shift
         v_t = plan.root_vel[t] + self._root_shift_vel[t]
         return (plan.root_acc[t] + g.root_kp * (p_t - d.qpos[0:3])
                 + g.root_kd * (v_t - d.qvel[0:3]))
@@ -442,12 +463,17 @@ class WholeBodyController:
         d, g = self.d, self.g
         body = self.feet[side]
         target = plan.foot_pos[t, side].copy()
+        target[:2] += self.footholds.swing_offset(plan, t, side)
         if not plan.stance[t, side]:
             phase = float(plan.swing_phase[t, side])
             target[:2] += phase * (residual.landing[side]
                                    + g.capture_gain * self.capture_error(plan, t))
+        vel_t = plan.foot_vel[t, side].copy()
+        if plan.stance[t, side]:  # planned to stand but off the floor: seek the contact
+            target[2] -= SEEK_DEPTH_M
+            vel_t[2] = -SEEK_MPS
         lin = (plan.foot_acc[t, side] + g.swing_kp * (target - d.xpos[body])
-               + g.swing_kd * (plan.foot_vel[t, side] - vel[:3]))
+               + g.swing_kd * (vel_t - vel[:3]))
         R = d.xmat[body].reshape(3, 3)
         e = self._rot_error(plan.foot_quat[t, side], d.xquat[body], R)
         ang = g.swing_kp * 0.25 * e - g.swing_kd * 0.5 * vel[3:]

@@ -35,7 +35,7 @@ class WbcGains:
     stance_kd: float = 40.0
     flat_kp: float = 100.0
     flat_kd: float = 20.0
-    w_com: float = 100.0
+    w_com: float = 1000.0
     com_kp: float = 100.0
     com_kd: float = 20.0
     w_angmom: float = 1.0
