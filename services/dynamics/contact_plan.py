@@ -142,7 +142,10 @@ def _lowpass(x: np.ndarray, fps: float, cutoff_hz: float) -> np.ndarray:
     if x.shape[0] < 13:
         return x
     b, a = butter(2, min(0.99, cutoff_hz / (0.5 * fps)))
-    return filtfilt(b, a, x, axis=0, padlen=min(3 * max(len(a), len(b)), x.shape[0] - 1))
+    # even extension: the correction is an offset, level at the ends (an odd extension
+    # carries the estimate's start-up transient on as a slope)
+    return filtfilt(b, a, x, axis=0, padtype="even",
+                    padlen=min(3 * max(len(a), len(b)), x.shape[0] - 1))
 
 
 def _load_share(ref: Reference, stance: np.ndarray) -> np.ndarray:

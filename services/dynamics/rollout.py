@@ -237,7 +237,9 @@ def rollout(ref: Reference, net: DynamicsNet, cfg: RecoveryConfig | None = None,
     N = max(1, int(round(cfg.buffer_s * ref.fps)))
     rec = _Recorder(T)
     if net.control.wbc:  # the plan's frame: the estimate's, not a truth the reference carries
-        state = env.reset(None, qpos=ref.est_qpos[0], qvel=ref.est_qvel[0], on_floor=True)
+        qvel = ref.est_qvel[0].copy()  # its root velocity averaged over the first 0.25 s:
+        qvel[0:3] = ref.est_qvel[: max(1, int(0.25 * ref.fps)), 0:3].mean(axis=0)  # denoised
+        state = env.reset(None, qpos=ref.est_qpos[0], qvel=qvel, on_floor=True)
     else:
         state = env.reset(ref, 0)
     rec.simulated(0, state)

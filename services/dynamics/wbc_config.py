@@ -28,7 +28,7 @@ class WbcGains:
     w_posture: float = 1.0
     posture_kp: float = 225.0
     posture_kd: float = 30.0
-    w_swing: float = 30.0
+    w_swing: float = 100.0
     swing_kp: float = 400.0
     swing_kd: float = 40.0
     stance_kp: float = 400.0
@@ -36,8 +36,8 @@ class WbcGains:
     flat_kp: float = 100.0
     flat_kd: float = 20.0
     w_com: float = 1000.0
-    com_kp: float = 100.0
-    com_kd: float = 20.0
+    com_kp: float = 50.0
+    com_kd: float = 15.0
     w_angmom: float = 1.0
     angmom_kd: float = 10.0
     balance_path: bool = True  # track com_path.feasible_com, not the estimate's own
