@@ -18,7 +18,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from services.sensors.synth import contact_runs
+from services.signals import contact_runs
 
 SIDES = ("left", "right")
 MIN_SWING_S = 0.2

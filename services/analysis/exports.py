@@ -30,9 +30,9 @@ import numpy as np
 from services.analysis import clinical_angles as ca
 from services.analysis.events import SIDES, detect_events
 from services.analysis.gait import estimate_height_m
-from services.analysis.metrics import lowpass
 from services.body import rotations as rot
 from services.body.skeleton import FOOT_JOINTS, JOINT_NAMES, NUM_JOINTS
+from services.signals import lowpass
 
 FORMATS = ("c3d", "trc", "mot", "bvh", "csv")
 MEDIA_TYPES = {"c3d": "application/octet-stream", "trc": "text/plain", "mot": "text/plain",

@@ -46,7 +46,7 @@ from services.body.skeleton import (
     REST_OFFSETS,
     TEMPLATE_HEIGHT_M,
 )
-from services.sensors.synth import contact_runs
+from services.signals import GRAVITY, contact_runs
 
 CYCLE_SAMPLES = 101
 MIN_STRIDE_S, MAX_STRIDE_S = 0.5, 3.0
@@ -54,7 +54,6 @@ MAX_TURN_DEG = 20.0
 MAX_SPEED_CHANGE = 0.20
 MIN_FORWARD_FRACTION = 0.8
 MIN_STRIDE_M = 0.1
-GRAVITY = 9.81
 SPATIOTEMPORAL = (
     "speed_mps", "cadence_spm", "stride_time_s", "step_time_s", "stride_length_m",
     "step_length_m", "step_width_m", "stance_pct", "swing_pct", "double_support_pct",

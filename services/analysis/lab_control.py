@@ -20,6 +20,7 @@ from services.motion.clip import Motion
 from services.motion.gait_params import GaitParams, Subject
 from services.motion.procedural import generate
 from services.sensors import lab, synth
+from services.signals import contact_runs
 
 RATE, ANALOG_RATE = 100.0, 200.0
 KNEE_WIDTH_M, ANKLE_WIDTH_M = 0.10, 0.07
@@ -97,7 +98,7 @@ def control_trial(programme: tuple[Activity, ...] = CONTROL_PROGRAMME,
     (force and CoP from the virtual insole, synth.clean_signals) and its events."""
     motion = generate(list(programme), subject, RATE, heading=heading, start=start)
     arrays, _ = synth.clean_signals(motion)
-    a, e = synth.contact_runs(motion.contact[:, 0] > 0.5)[plate_stance]
+    a, e = contact_runs(motion.contact[:, 0] > 0.5)[plate_stance]
     pos, glob = motion.global_pose()
     cop_w = synth.cop_world(motion.skeleton, pos, glob, arrays["insole_cop"])[:, 0]
     n = int(round(motion.num_frames * ANALOG_RATE / RATE))  # C3D: whole analog frames
@@ -111,7 +112,7 @@ def control_trial(programme: tuple[Activity, ...] = CONTROL_PROGRAMME,
     centre = np.array([cop_w[(a + e) // 2, 0], cop_w[(a + e) // 2, 1], 0.0])
     events = []
     for s, side in enumerate(("Left", "Right")):
-        for ra, rb in synth.contact_runs(motion.contact[:, s] > 0.5):
+        for ra, rb in contact_runs(motion.contact[:, s] > 0.5):
             if ra > 0:
                 events.append(((ra - 0.5) / RATE, side, "Foot Strike"))
             if rb < motion.num_frames - 1:

@@ -202,7 +202,8 @@ def synthetic_clip(seed: int, window_s: float) -> Session:
     from services.motion.activities import Stand, Walk, draw_gait, draw_pathology, draw_subject
     from services.motion.procedural import generate
     from services.sensors.noise import NoiseModel
-    from services.sensors.synth import contact_runs, motion_to_session
+    from services.sensors.synth import motion_to_session
+    from services.signals import contact_runs
 
     rng = np.random.default_rng(seed)
     subject = draw_subject(rng)

@@ -7,10 +7,10 @@ the named unit out.
 from __future__ import annotations
 
 import numpy as np
-from scipy.signal import butter, filtfilt
 
 from services.body import rotations as rot
 from services.motion.soles import contact_point_steps
+from services.signals import GRAVITY, lowpass
 
 
 def align_xy(pred_root: np.ndarray, truth_root: np.ndarray) -> np.ndarray:
@@ -72,16 +72,10 @@ def jitter(joint_pos: np.ndarray, fps: float) -> float:
     return float(np.linalg.norm(jerk, axis=-1).mean() / 100.0)
 
 
-def lowpass(x: np.ndarray, fps: float, cutoff_hz: float = 7.0) -> np.ndarray:
-    """4th-order zero-lag Butterworth low-pass along axis 0."""
-    b, a = butter(4, cutoff_hz / (0.5 * fps))
-    return filtfilt(b, a, x, axis=0) if x.shape[0] > 3 * max(len(a), len(b)) else x
-
-
 def vgrf_error_pct_bw(pred: np.ndarray, truth: np.ndarray, mass_kg: float, fps: float) -> float:
     """Mean absolute per-foot vertical GRF error (T, 2) after 7 Hz filtering, % body weight."""
     err = np.abs(lowpass(pred, fps) - lowpass(truth, fps))
-    return float(100 * err.mean() / (mass_kg * 9.81))
+    return float(100 * err.mean() / (mass_kg * GRAVITY))
 
 
 def drift_m(pred_root: np.ndarray, truth_root: np.ndarray, frames: int) -> float:

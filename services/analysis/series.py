@@ -15,7 +15,7 @@ from typing import Any
 import numpy as np
 
 from services.analysis import clinical_angles as ca
-from services.analysis.gait import GRAVITY
+from services.signals import GRAVITY
 
 # the sagittal component of each joint (index in ANGLE_COMPONENTS / MOMENT_COMPONENTS)
 SAGITTAL = 0

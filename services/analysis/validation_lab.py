@@ -43,9 +43,9 @@ import numpy as np
 from services.analysis import clinical_angles as ca
 from services.analysis.events import SIDES, detect_events, match_events
 from services.analysis.gait import analyse
-from services.analysis.metrics import align_xy, lowpass
+from services.analysis.metrics import align_xy
 from services.sensors.format import SESSION_ARRAYS, Session, write_session
-from services.sensors.synth import GRAVITY, contact_runs
+from services.signals import GRAVITY, contact_runs, lowpass
 
 EVENT_TOLERANCE_S = 0.15
 ACCEPTANCE = {"speed_err_pct": 5.0, "cadence_err_pct": 5.0, "stride_length_err_pct": 5.0,

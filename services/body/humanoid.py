@@ -46,6 +46,7 @@ from services.body.skeleton import (
     children,
     sole_points,
 )
+from services.signals import GRAVITY
 
 REFERENCE_MASS_KG = 70.0
 REFERENCE_HEIGHT_M = 1.70
@@ -217,17 +218,6 @@ def _fmt(*values: float) -> str:
     return " ".join(format(float(v), ".10g") for v in values)
 
 
-def _quat_z_to(d: np.ndarray) -> np.ndarray:
-    """Rotation taking +z onto direction d."""
-    d = d / np.linalg.norm(d)
-    axis = np.cross([0.0, 0.0, 1.0], d)
-    s = np.linalg.norm(axis)
-    angle = math.atan2(s, d[2])
-    if s < 1e-9:
-        return np.array([1.0, 0.0, 0.0, 0.0]) if d[2] > 0 else np.array([0.0, 1.0, 0.0, 0.0])
-    return rot.axis_angle_to_quat(axis / s * angle)
-
-
 @dataclass(frozen=True)
 class HumanoidSpec:
     """Everything that defines one subject's humanoid; `mjcf()` writes it."""
@@ -300,7 +290,7 @@ class HumanoidSpec:
         root = ET.Element("mujoco", model=model_name)
         ET.SubElement(root, "compiler", angle="radian", inertiafromgeom="false",
                       autolimits="true")
-        ET.SubElement(root, "option", timestep=_fmt(self.timestep), gravity="0 0 -9.81",
+        ET.SubElement(root, "option", timestep=_fmt(self.timestep), gravity=f"0 0 {-GRAVITY}",
                       integrator="implicitfast")
         ET.SubElement(root, "statistic", center=_fmt(0, 0, 0.5 * self.height_m),
                       extent=_fmt(self.height_m))
@@ -354,7 +344,8 @@ class HumanoidSpec:
         axial = 0.5 * m * r * r
         transverse = m * (3.0 * r * r + length * length) / 12.0
         ET.SubElement(body, "inertial", pos=_fmt(*anthro.com_local(skel)[j]), mass=_fmt(m),
-                      quat=_fmt(*_quat_z_to(seg)), diaginertia=_fmt(transverse, transverse, axial))
+                      quat=_fmt(*rot.quat_between(np.array([0.0, 0.0, 1.0]), seg)),
+                      diaginertia=_fmt(transverse, transverse, axial))
 
     def _geoms(self, body: ET.Element, j: int, skel: Skeleton) -> None:
         s = skel.scale

@@ -274,3 +274,18 @@ def angular_velocity(q: Array, fps: float) -> Array:
         mid = 0.5 * (w[1:] + w[:-1])
         return torch.cat([first, mid, last], dim=0)
     return np.concatenate([w[:1], 0.5 * (w[1:] + w[:-1]), w[-1:]], axis=0)
+
+
+def quat_between(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """The smallest rotation (4,) taking direction a (3,) onto direction b (3,); for opposite
+    directions, the half turn about an axis perpendicular to a."""
+    a = np.asarray(a, dtype=float) / np.linalg.norm(a)
+    b = np.asarray(b, dtype=float) / np.linalg.norm(b)
+    axis = np.cross(a, b)
+    s = float(np.linalg.norm(axis))
+    if s < 1e-9:
+        if a @ b > 0:
+            return identity_quat()
+        perp = np.cross(a, [1.0, 0.0, 0.0] if abs(a[0]) < 0.9 else [0.0, 1.0, 0.0])
+        return axis_angle_to_quat(np.pi * perp / np.linalg.norm(perp))
+    return axis_angle_to_quat(axis / s * np.arctan2(s, a @ b))

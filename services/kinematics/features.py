@@ -21,8 +21,8 @@ import numpy as np
 from services.body import rotations as rot
 from services.body.skeleton import KEY_JOINTS, LEAF_JOINTS, NUM_JOINTS, Skeleton
 from services.sensors.odometry import positions
+from services.signals import GRAVITY
 
-G = 9.81
 ACC_SCALE = 10.0
 COP_SCALE = 0.1
 NUM_INPUTS = 36 + 12 + 8 + 1
@@ -54,7 +54,7 @@ def sensor_features(imu_ori: np.ndarray, imu_acc: np.ndarray, insole_grf: np.nda
     ori = rot.quat_to_matrix(rot.quat_mul(np.broadcast_to(hinv, (T, 4, 4)), imu_ori))
     acc = rot.quat_apply(np.broadcast_to(hinv, (T, 4, 4)), imu_acc) / ACC_SCALE
     ins = np.concatenate([
-        insole_grf[:, :, None] / (mass_kg * G),
+        insole_grf[:, :, None] / (mass_kg * GRAVITY),
         insole_cop / COP_SCALE,
         insole_contact[:, :, None].astype(np.float64),
     ], axis=2).reshape(T, 8)

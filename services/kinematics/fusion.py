@@ -44,7 +44,7 @@ from scipy.sparse.linalg import spsolve
 from services.body.skeleton import FOOT_JOINTS
 from services.kinematics.features import KinematicEstimate
 from services.sensors.odometry import FootOdometry, positions, session_odometry
-from services.sensors.synth import contact_runs
+from services.signals import contact_runs
 
 SEGMENT_S = 0.5
 MIN_STRIDES = 1

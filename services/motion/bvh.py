@@ -293,19 +293,6 @@ def _unit_factor(height_units: float | None, data: BvhData) -> float:
     )
 
 
-def _min_rotation(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """The smallest rotation (quaternion) taking direction a onto direction b."""
-    a, b = a / np.linalg.norm(a), b / np.linalg.norm(b)
-    axis = np.cross(a, b)
-    s = np.linalg.norm(axis)
-    if s < 1e-9:
-        if a @ b > 0:
-            return rot.identity_quat()
-        perp = np.cross(a, [1.0, 0.0, 0.0] if abs(a[0]) < 0.9 else [0.0, 1.0, 0.0])
-        return rot.axis_angle_to_quat(math.pi * perp / np.linalg.norm(perp))
-    return rot.axis_angle_to_quat(axis / s * math.atan2(s, a @ b))
-
-
 def read_bvh(
     path: str | Path,
     height_m: float | None = None,
@@ -427,4 +414,4 @@ def _rest_alignment(
         return rot.identity_quat()
     if np.linalg.norm(d_bvh) < 1e-9:
         return rot.identity_quat()
-    return _min_rotation(skel.offsets[child], d_bvh)
+    return rot.quat_between(skel.offsets[child], d_bvh)

@@ -16,8 +16,8 @@ import numpy as np
 from scipy.linalg import solve_banded
 
 from services.motion.foot_motion import FootGeometry, FootTrack
+from services.signals import GRAVITY
 
-GRAVITY = 9.81
 FOOT_RADIUS_M = 0.035  # half-width of the support around a foot's heel → ball line
 
 

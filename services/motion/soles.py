@@ -16,6 +16,7 @@ import numpy as np
 from services.body import rotations as rot
 from services.body.skeleton import FOOT_JOINTS, TOE_JOINTS, Skeleton, sole_points
 from services.motion.clip import Motion
+from services.signals import contact_runs
 
 SOLE_POINTS = ("heel", "ball", "toe")
 FLAT_TOL = 1e-4  # m
@@ -57,13 +58,6 @@ def contact_point_steps(soles: np.ndarray, foot_pos: np.ndarray) -> np.ndarray:
         step = pts[f + 1, choice, :2] - pts[f, choice, :2]
         out[:, side] = np.linalg.norm(step, axis=-1)
     return out
-
-
-def contact_runs(contact: np.ndarray) -> list[tuple[int, int]]:
-    """(first, last) frame of each run of True in a boolean vector."""
-    c = np.concatenate([[False], np.asarray(contact, dtype=bool), [False]])
-    d = np.diff(c.astype(np.int8))
-    return list(zip(np.flatnonzero(d == 1), np.flatnonzero(d == -1) - 1, strict=True))
 
 
 def stance_slides(motion: Motion) -> list[tuple[int, int, int, float]]:

@@ -10,8 +10,8 @@ from typing import Any
 import numpy as np
 
 from services.body.skeleton import NUM_JOINTS, PARENTS, REST_OFFSETS, TEMPLATE_HEIGHT_M
+from services.signals import GRAVITY
 
-G = 9.81
 REQUIRED = ("fps", "root_pos", "joint_quat", "joint_pos")
 
 
@@ -42,7 +42,7 @@ class RenderInput:
 
     @property
     def body_weight_n(self) -> float:
-        return self.mass_kg * G
+        return self.mass_kg * GRAVITY
 
     def frame_indices(self, seconds: float | None, out_fps: float) -> np.ndarray:
         """Result frames shown by a video of `out_fps` covering the first `seconds` (None: the

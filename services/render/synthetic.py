@@ -8,7 +8,7 @@ import numpy as np
 from services.motion.activities import Stand, Walk
 from services.motion.gait_params import GaitParams, Subject
 from services.motion.procedural import generate
-from services.render.result import G
+from services.signals import GRAVITY
 
 
 def walking_result(seconds: float = 10.0, *, height_m: float = 1.75, mass_kg: float = 70.0,
@@ -29,7 +29,7 @@ def walking_result(seconds: float = 10.0, *, height_m: float = 1.75, mass_kg: fl
     contact = motion.contact[:T].astype(np.float32)
     grf = np.zeros((T, 2, 3), np.float32)
     share = contact / np.maximum(contact.sum(axis=1, keepdims=True), 1.0)
-    grf[:, :, 2] = mass_kg * G * share
+    grf[:, :, 2] = mass_kg * GRAVITY * share
     source = np.zeros(T, np.float32)
     if recovered is not None:
         t = np.arange(T) / fps

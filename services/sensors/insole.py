@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from services.sensors.validation import GRAVITY
+from services.signals import GRAVITY
 
 CONTACT_MIN_N = 20.0  # contact threshold floor, N
 CONTACT_BW_FRACTION = 0.03  # …or this fraction of body weight, whichever is larger

@@ -33,7 +33,8 @@ from pydantic import BaseModel, ConfigDict, Field
 from scipy import signal
 
 from services.body import rotations as rot
-from services.sensors.synth import GRAVITY, SENSOR_KEYS, second_difference
+from services.sensors.synth import SENSOR_KEYS
+from services.signals import GRAVITY, second_difference
 
 WRISTS, FEET = (0, 1), (2, 3)  # sensor indices in SENSOR_NAMES order
 SKIN_HZ = 12.0  # soft-tissue resonance of a strapped sensor

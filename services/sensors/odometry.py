@@ -28,7 +28,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from services.body import rotations as rot
-from services.sensors.synth import contact_runs
+from services.signals import contact_runs
 
 FLOOR_QUANTILE = 0.1
 FLOOR_GAIN = 3.0

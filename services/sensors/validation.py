@@ -19,6 +19,7 @@ import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
 
 from services.body.skeleton import SENSOR_NAMES as _SKELETON_SENSORS
+from services.signals import GRAVITY
 
 SENSOR_NAMES: tuple[str, ...] = tuple(_SKELETON_SENSORS)
 # One insole per foot sensor, named by side: ("left", "right").
@@ -26,7 +27,6 @@ INSOLE_NAMES: tuple[str, ...] = tuple(
     n.removesuffix("_foot") for n in SENSOR_NAMES if n.endswith("_foot")
 )
 FORMAT_VERSION = "1"
-GRAVITY = 9.81
 
 HEIGHT_RANGE_M = (0.5, 2.5)
 MASS_RANGE_KG = (10.0, 300.0)

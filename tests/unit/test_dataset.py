@@ -16,7 +16,7 @@ from services.body.skeleton import SENSOR_POINTS, SENSOR_SEGMENTS, Skeleton
 from services.cli import app
 from services.sensors.dataset import MANIFEST, sequence_seeds, synthesize
 from services.sensors.format import load_and_validate, read_session
-from services.sensors.synth import second_difference
+from services.signals import second_difference
 
 TRUTH_SHAPES = {
     "truth_root_pos": (3,),

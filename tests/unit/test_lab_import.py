@@ -12,6 +12,7 @@ import pytest
 import typer
 from typer.testing import CliRunner
 
+from services import signals
 from services.analysis import clinical_angles as ca
 from services.analysis import lab_control as lc
 from services.analysis.gait import analyse
@@ -73,7 +74,7 @@ def test_session_recovers_the_motion(synthetic, trial):
     want = glob60[:, [18, 19, 7, 8]]
     err = np.degrees(rot.quat_geodesic(s.imu_ori, want))
     assert err.mean() < 3.0 and err.max() < 9.0
-    acc = synth.second_difference(pos60[:, [20, 21, 7, 8]], 60.0)
+    acc = signals.second_difference(pos60[:, [20, 21, 7, 8]], 60.0)
     assert np.sqrt(((s.imu_acc - acc) ** 2).mean()) < 0.4
     # the marker segments reproduce the knee flexion
     knee = ca.joint_angles(t["truth_joint_quat"])["knee"]["left"][:, 0]

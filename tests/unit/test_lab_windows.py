@@ -17,7 +17,7 @@ from services.analysis import lab_windows as lw
 from services.body.skeleton import Skeleton
 from services.cli_analysis import register
 from services.sensors.format import Session
-from services.sensors.synth import contact_runs
+from services.signals import contact_runs
 
 FPS = 60.0
 

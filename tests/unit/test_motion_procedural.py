@@ -23,7 +23,8 @@ from services.motion.activities import (
 from services.motion.clip import Motion
 from services.motion.gait_params import GaitParams, Pathology, Subject, natural_cadence
 from services.motion.procedural import generate, generate_motion
-from services.motion.soles import contact_runs, sole_world, stance_slides
+from services.motion.soles import sole_world, stance_slides
+from services.signals import contact_runs
 
 SUBJECT = Subject(1.75, 72.0)
 J = JOINT_INDEX

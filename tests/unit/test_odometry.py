@@ -26,7 +26,8 @@ from services.sensors.odometry import (
     still_frames,
     zupt_velocity,
 )
-from services.sensors.synth import contact_runs, motion_to_session
+from services.sensors.synth import motion_to_session
+from services.signals import contact_runs
 
 FPS = 60.0
 SUBJECT = Subject(1.75, 72.0)

@@ -81,3 +81,14 @@ def test_torch_is_differentiable():
     d6 = torch.randn(10, 6, dtype=torch.float64, requires_grad=True)
     rot.sixd_to_quat(d6).sum().backward()
     assert d6.grad is not None and torch.isfinite(d6.grad).all()
+
+
+def test_quat_between_takes_a_onto_b_by_the_smallest_angle():
+    rng = np.random.default_rng(3)
+    edge = [([0, 0, 1.0], [0, 0, -2.0]), ([1.0, 0, 0], [-1.0, 0, 0]), ([0, 2.0, 0], [0, 1.0, 0])]
+    for a, b in list(rng.normal(size=(20, 2, 3))) + [np.array(e) for e in edge]:
+        q = rot.quat_between(a, b)
+        np.testing.assert_allclose(rot.quat_apply(q, a / np.linalg.norm(a)), b / np.linalg.norm(b),
+                                   atol=1e-9)
+        cos = a @ b / np.linalg.norm(a) / np.linalg.norm(b)
+        assert rot.quat_angle(q) == pytest.approx(np.arccos(np.clip(cos, -1, 1)), abs=1e-7)

@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 from pydantic import ValidationError
 
+from services import signals
 from services.body import rotations as rot
 from services.body.anthropometry import com_local, segment_masses
 from services.body.skeleton import SENSOR_SEGMENTS, Skeleton, sole_points
@@ -120,10 +121,10 @@ def test_acceleration_of_a_spinning_forearm_is_centripetal() -> None:
 def test_second_difference_edges_and_errors() -> None:
     t = np.arange(20) / FPS
     x = 3.0 * t**2  # constant second derivative 6: every stride is exact
-    np.testing.assert_allclose(synth.second_difference(x, FPS), 6.0, rtol=1e-9)
-    assert synth.acc_stride(60.0) == 4 and synth.acc_stride(120.0) == 8
+    np.testing.assert_allclose(signals.second_difference(x, FPS), 6.0, rtol=1e-9)
+    assert signals.acc_stride(60.0) == 4 and signals.acc_stride(120.0) == 8
     with pytest.raises(ValueError, match="at least 3 frames"):
-        synth.second_difference(x[:2], FPS)
+        signals.second_difference(x[:2], FPS)
     with pytest.raises(ValueError, match="at least 3"):
         _clean(Motion(FPS, _standing_root(2), _rest(2), HEIGHT, MASS))
 
@@ -180,7 +181,7 @@ def test_vgrf_split_follows_the_contacts_and_is_smooth() -> None:
     bw = MASS * 9.81
     handovers = 0
     for side in range(2):  # weight is taken up and released gradually, not in one step
-        for a, b in synth.contact_runs(c[:, side]):
+        for a, b in signals.contact_runs(c[:, side]):
             for edge in (a, b):
                 if 0 < edge < len(c) - 1 and c[edge, 1 - side]:
                     assert grf[edge, side] < 0.1 * bw
@@ -200,7 +201,7 @@ def test_cop_travels_heel_to_toe_through_each_stance() -> None:
         pts = sole_points(SKEL, side)
         heel_x = pts["heel"][0]
         toe_x = (SKEL.offsets[11 if side else 10] + pts["toe"])[0]
-        for a, b in synth.contact_runs(c[:, side]):
+        for a, b in signals.contact_runs(c[:, side]):
             if a == 0 or b == len(c) - 1:
                 continue
             x = cop[a : b + 1, side, 0]
@@ -227,7 +228,7 @@ def test_procedural_gait_cop_rolls_with_the_foot() -> None:
             lead = soles[:, side, 0, 2] - soles[:, side, 1, 2]  # heel height above the ball
             loaded_heel_up = c[:, side] & (lead > synth.ROCKER_LIFT_M)
             assert np.all(cop[loaded_heel_up, side, 0] >= pts["ball"][0] - 1e-9)
-            for a, b in synth.contact_runs(c[:, side]):
+            for a, b in signals.contact_runs(c[:, side]):
                 x = cop[a : b + 1, side, 0]
                 if a > 0 and b < len(c) - 1 and lead[a] < -0.01 and lead[b] > 0.01:
                     assert np.all(np.diff(x) >= -1e-12)  # heel strike … toe off: forward

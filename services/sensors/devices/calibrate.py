@@ -16,7 +16,7 @@
    is where the forearm, hanging while standing, leans on average in walking: the elbow
    flexes forward). The walking direction is world +x.
    Segment orientation: Rz(−α)·D(t)·Rz(α)·STANDING; free acceleration: Rz(−α)·(q·a) − g,
-   then band-limited like the training data's (synth.acc_stride frames either side).
+   then band-limited like the training data's (signals.acc_stride frames either side).
 5. Insoles: cells → force (Σ p·A) and CoP (the force-weighted cell centre), or the insole
    software's own force and CoP; one scale so that the two insoles carry the body weight in
    the still standing.
@@ -47,7 +47,7 @@ from services.sensors.devices.raw import (
 )
 from services.sensors.format import Session, SessionMeta, Subject
 from services.sensors.insole import derive_contact
-from services.sensors.synth import GRAVITY, acc_stride
+from services.signals import GRAVITY, acc_stride
 
 
 @dataclass

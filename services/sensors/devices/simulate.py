@@ -29,7 +29,8 @@ from services.sensors.devices.raw import (
     InsoleStream,
     RawRecording,
 )
-from services.sensors.synth import GRAVITY, clean_signals, foot_length
+from services.sensors.synth import clean_signals, foot_length
+from services.signals import GRAVITY
 
 TAP_WIDTH_S = 0.025  # s: a stomp felt through the body lasts tens of milliseconds
 TAP_ACC = (8.0, 8.0, 40.0, 40.0)  # m/s² peak, wrists and feet

@@ -14,11 +14,10 @@ import numpy as np
 from scipy.signal import find_peaks
 
 from services.analysis.events import SIDES, SideEvents
-from services.analysis.metrics import lowpass
 from services.sensors.lab.geometry import unit
 from services.sensors.lab.recording import LabRecording
 from services.sensors.lab.segments import _Body
-from services.sensors.synth import contact_runs
+from services.signals import contact_runs, lowpass
 
 FORCE_LOWPASS_HZ = 25.0
 CONTACT_N = 20.0

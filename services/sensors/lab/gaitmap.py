@@ -17,18 +17,18 @@ import numpy as np
 from scipy.signal import find_peaks
 
 from services.analysis.events import SIDES, SideEvents, contact_from_events
-from services.analysis.metrics import lowpass
 from services.body import rotations as rot
 from services.body.skeleton import NUM_JOINTS, Skeleton
 from services.motion.upper_body import upper_body
 from services.sensors.format import Session, SessionMeta, Subject
 from services.sensors.lab.contact import STILL_S
-from services.sensors.lab.geometry import ELBOW, EX, EZ, WRIST, unit
+from services.sensors.lab.geometry import ELBOW, EX, EZ, WRIST
 from services.sensors.lab.recording import IC, TO, LabImportError
 from services.sensors.lab.segments import TRUNK_LEAN_RAD
 from services.sensors.lab.session import FPS, _Frames
 from services.sensors.odometry import positions, zupt_velocity
-from services.sensors.synth import GRAVITY, contact_runs, insole_cop, second_difference
+from services.sensors.synth import insole_cop
+from services.signals import GRAVITY, contact_runs, lowpass, second_difference
 
 GAITMAP_IMU_RATE = 204.8
 GAITMAP_MOCAP_RATE = 100.0
@@ -136,7 +136,7 @@ def read_gaitmap(folder: str | Path, height_m: float | None = None,
         still = _stills(gyr[:, s], r)
         first = contact_runs(still)[0]
         a0 = acc[first[0]:first[1] + 1, s].mean(axis=0)
-        tilt = _min_rotation_to_z(a0)
+        tilt = rot.quat_between(a0, EZ)
         k = slice(int(first[0] * GAITMAP_MOCAP_RATE / r), int(first[1] * GAITMAP_MOCAP_RATE / r)
                   + 1)
         fwd = np.nanmean(markers[f"{pre}_TOE"][k] - markers[f"{pre}_FCC"][k], axis=0)
@@ -219,15 +219,6 @@ def read_gaitmap(folder: str | Path, height_m: float | None = None,
     }
     return Session(time=fr.times, imu_ori=imu_ori, imu_acc=imu_acc, insole_grf=grf,
                    insole_cop=cop, insole_contact=c60.astype(float), meta=meta, truth=truth)
-
-
-def _min_rotation_to_z(v: np.ndarray) -> np.ndarray:
-    """The smallest rotation (4,) taking direction v onto +z."""
-    a = unit(np.asarray(v, dtype=float))
-    axis = np.cross(a, EZ)
-    s = np.linalg.norm(axis)
-    angle = math.atan2(s, float(a @ EZ))
-    return rot.axis_angle_to_quat(axis / max(s, 1e-12) * angle)
 
 
 def _transfer_grf(contact: np.ndarray, mass: float) -> np.ndarray:

@@ -21,7 +21,6 @@ import numpy as np
 
 from services.analysis.clinical_angles import cardan_yxz
 from services.analysis.events import SIDES
-from services.analysis.metrics import lowpass
 from services.body import rotations as rot
 from services.body.skeleton import NUM_JOINTS, Skeleton, local_from_global
 from services.motion.bvh import euler_angles
@@ -42,7 +41,7 @@ from services.sensors.lab.geometry import (
 )
 from services.sensors.lab.marker_set import MarkerSet
 from services.sensors.lab.recording import LabImportError, LabRecording
-from services.sensors.synth import contact_runs
+from services.signals import contact_runs, lowpass
 
 MARKER_RADIUS_M = 0.007
 KNEE_WIDTH_FRAC = 0.060  # default knee width / height when the file has none

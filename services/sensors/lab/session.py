@@ -1,6 +1,6 @@
 """A lab recording as a session v1 with virtual wearables and the lab's measurements as truth,
 resampled to 60 Hz (FPS). Foot IMUs: the foot frame; free acceleration of the ankle centre by
-double differentiation (synth.second_difference, the training data's ±4-frame stride). Wrist
+double differentiation (signals.second_difference, the training data's ±4-frame stride). Wrist
 IMUs: the forearm frame and the wrist centre (midpoint of the wrist markers) when the file has
 arm markers, calibrated onto the model's arm; without them SYNTHESISED from the upper-body
 model (see segments), and the devices metadata marks them synthetic. Insoles: where a force
@@ -63,13 +63,8 @@ from services.sensors.lab.segments import (
     _valid_span,
     flat_foot,
 )
-from services.sensors.synth import (
-    GRAVITY,
-    contact_runs,
-    insole_cop,
-    second_difference,
-    split_grf,
-)
+from services.sensors.synth import insole_cop, split_grf
+from services.signals import GRAVITY, contact_runs, second_difference
 
 FPS = 60.0
 
