@@ -4,33 +4,15 @@
 from __future__ import annotations
 
 import json
-import zipfile
 from pathlib import Path
 from typing import Any
 
-import numpy as np
 import typer
 
-RESULT_ARRAYS = ("fps", "root_pos", "joint_quat", "joint_pos")
+from services.result import Result
 
 
-def load_result(path: Path) -> dict[str, np.ndarray]:
-    """The arrays of a RESULT.npz; raises ValueError naming what is wrong."""
-    if not path.is_file():
-        raise ValueError(f"{path}: no such file")
-    try:
-        with np.load(path, allow_pickle=False) as z:
-            arrays = {k: z[k] for k in z.files}
-    except (OSError, ValueError, zipfile.BadZipFile) as e:
-        raise ValueError(f"{path}: not a RESULT.npz archive ({e})") from None
-    missing = [k for k in RESULT_ARRAYS if k not in arrays]
-    if missing:
-        raise ValueError(f"{path}: lacks the RESULT arrays " + ", ".join(missing)
-                         + " (write it with `grip process`)")
-    return arrays
-
-
-def _subject(arrays: dict[str, np.ndarray], session: Path | None, height: float | None,
+def _subject(arrays: Result, session: Path | None, height: float | None,
              mass: float | None) -> dict[str, Any]:
     """Subject from the options, else the session file, else arrays the RESULT may carry."""
     subj: dict[str, Any] = {}
@@ -39,9 +21,9 @@ def _subject(arrays: dict[str, np.ndarray], session: Path | None, height: float 
 
         s = read_session(session).meta.subject
         subj = {"height_m": s.height_m, "mass_kg": s.mass_kg}
-    for key, name in (("height_m", "subject_height_m"), ("mass_kg", "subject_mass_kg")):
-        if key not in subj and name in arrays:
-            subj[key] = float(np.ravel(arrays[name])[0])
+    for key, value in (("height_m", arrays.height_m), ("mass_kg", arrays.mass_kg)):
+        if key not in subj and value is not None:
+            subj[key] = value
     if height is not None:
         subj["height_m"] = height
     if mass is not None:
@@ -76,7 +58,7 @@ def report(
     from services.analysis.report import format_report
 
     try:
-        arrays = load_result(result)
+        arrays = Result.load(result)
         analysis = analyse(arrays, _subject(arrays, session, height, mass))
     except ValueError as e:
         raise _fail(str(e)) from e
@@ -96,7 +78,7 @@ def export(
     from services.analysis.exports import export as export_bytes
 
     try:
-        arrays = load_result(result)
+        arrays = Result.load(result)
         data = export_bytes(arrays, fmt, _subject(arrays, session, height, mass),
                             name=result.stem)
     except ValueError as e:

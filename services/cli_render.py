@@ -21,14 +21,14 @@ def render(
     full: bool = typer.Option(False, "--full", help="the whole session instead"),
 ) -> None:
     """Render the preview video of a RESULT (640×360, 30 fps, H.264) offscreen on the CPU."""
-    from services.cli_analysis import load_result
     from services.render import render_video
     from services.render.gl import RenderUnavailable
+    from services.result import Result
 
     if not full and not seconds > 0:
         raise _fail(f"--seconds {seconds}: must be positive (or use --full)")
     try:
-        arrays = load_result(result)
+        arrays = Result.load(result)
         info = render_video(arrays, out, seconds=None if full else seconds)
     except ValueError as e:
         raise _fail(str(e)) from e

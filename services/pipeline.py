@@ -12,7 +12,7 @@ the stored RESULT instead (`render_result`), on a queue of its own.
 from __future__ import annotations
 
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -20,6 +20,7 @@ from typing import Any
 import numpy as np
 
 from services.body.skeleton import Skeleton
+from services.result import Result
 
 Progress = Callable[[str, float], None]
 StageProgress = Callable[[float], None]
@@ -43,18 +44,16 @@ class Context:
 
 @dataclass
 class PipelineResult:
-    """Per-frame arrays (the RESULT.npz contents), metrics, stage timings, model version."""
+    """The RESULT (services.result), metrics, stage timings, model version."""
 
-    arrays: dict[str, np.ndarray]
+    arrays: Result
     metrics: dict[str, Any]
     timings: dict[str, float]
     model_version: str
 
     def save(self, path: Path) -> Path:
-        """Write the arrays as RESULT.npz (atomically)."""
-        from services.atomic import atomic_write
-
-        return atomic_write(path, lambda f: np.savez_compressed(f, **self.arrays))
+        """Write the RESULT archive (atomically)."""
+        return self.arrays.save(path)
 
 
 def _validate(ctx: Context, progress: StageProgress) -> None:
@@ -212,14 +211,14 @@ def process(session_path: Path, on_progress: Progress | None = None,
     names = [n for n in stage_names() if video is not None or n != RENDER_STAGE]
     timings = _run_stages(ctx, names, on_progress, cancelled)
     ctx.metrics["timings_s"] = timings
-    return PipelineResult(arrays=ctx.arrays, metrics=ctx.metrics, timings=timings,
-                          model_version=model_version(get_settings().weights_dir))
+    return PipelineResult(arrays=Result.from_arrays(ctx.arrays), metrics=ctx.metrics,
+                          timings=timings, model_version=model_version(get_settings().weights_dir))
 
 
-def render_result(arrays: dict[str, np.ndarray], video: Path,
+def render_result(arrays: Mapping[str, np.ndarray], video: Path,
                   on_progress: Progress | None = None,
                   cancelled: Callable[[], bool] | None = None) -> dict[str, float]:
-    """The render stage alone, on a finished run's result arrays (RESULT.npz contents): writes
+    """The render stage alone, on a finished run's RESULT (or its arrays by name): writes
     the preview MP4 to `video`; reports overall progress from (n − 1)/n to ("done", 1.0).
     Returns the stage timing {"render": s}. Raises PipelineCancelled when cancelled."""
     ctx = Context(session_path=Path(), video_path=Path(video), arrays=dict(arrays))

@@ -15,6 +15,7 @@ from celery.exceptions import SoftTimeLimitExceeded
 from kombu.exceptions import OperationalError as BrokerUnavailable
 from sqlalchemy.exc import InterfaceError, OperationalError
 
+from services.result import RESULT_NAME, Result
 from services.settings import get_settings
 from services.store import frames, outbox, runs
 from services.store.blobs import BlobStoreUnavailable, open_blob_store
@@ -29,7 +30,6 @@ log = logging.getLogger(__name__)
 TRANSIENT: tuple[type[BaseException], ...] = (OperationalError, InterfaceError,
                                               BlobStoreUnavailable, BrokerUnavailable,
                                               ConnectionError, TimeoutError)
-RESULT_NAME = "result.npz"
 VIDEO_NAME = "preview.mp4"
 
 
@@ -83,11 +83,10 @@ def _store(claim: Claim, result: Any) -> bool:
     """Store frames, metrics and the result archive; hand the run to the render stage."""
     from services import pipeline
 
-    arrays, num_frames = frames.frame_arrays(result.arrays)
-    fps = result.arrays.get("fps")
+    arrays = result.arrays.frames()
     outcome = Outcome(model_version=result.model_version,
-                      fps=None if fps is None else round(float(fps), 6),
-                      num_frames=num_frames,
+                      fps=round(result.arrays.rate_hz, 6),
+                      num_frames=result.arrays.num_frames,
                       frame_layout=frames.layout(arrays), timings=dict(result.timings),
                       metrics=_jsonable(result.metrics), artifacts=[_artifact(claim, result)])
     with transaction() as db:
@@ -204,15 +203,12 @@ def _discard_if_cancelled(run_id: int) -> None:
 
 def _render(claim: Claim, tracker: RunTracker) -> bool:
     """Render the stored result into the preview video, store it, finish the run."""
-    import numpy as np
-
     from services import pipeline
 
     tracker.progress(RENDER_STAGE, pipeline.stage_start(RENDER_STAGE))
     blobs = open_blob_store()
-    with blobs.local_path(blob_key(claim, RESULT_NAME), suffix=".npz") as path, \
-            np.load(path, allow_pickle=False) as z:
-        arrays = {k: z[k] for k in z.files}
+    with blobs.local_path(blob_key(claim, RESULT_NAME), suffix=".npz") as path:
+        arrays = Result.load(path)
     key = blob_key(claim, VIDEO_NAME)
     with tempfile.TemporaryDirectory() as tmp:
         video = Path(tmp) / VIDEO_NAME

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import asyncio
-import io
 import time
 from collections.abc import AsyncIterator
 from typing import Annotated
@@ -29,6 +28,7 @@ from api.schemas import (
     RunOut,
 )
 from services.analysis.exports import FORMATS, MEDIA_TYPES, export
+from services.result import RESULT_NAME, Result
 from services.settings import get_settings
 from services.store import frames, runs
 from services.store.accounts import Principal
@@ -196,7 +196,7 @@ def _artifact_response(who: Principal, run_id: int, name: str,
 def run_result(who: Caller, run_id: RowId,
                range: Annotated[str | None, Header()] = None) -> StreamingResponse:
     """All per-frame results as one .npz (HTTP range requests supported)."""
-    return _artifact_response(who, run_id, "result.npz", range)
+    return _artifact_response(who, run_id, RESULT_NAME, range)
 
 
 @router.get("/runs/{run_id}/export.{fmt}",
@@ -211,7 +211,7 @@ async def run_export(who: Caller, run_id: RowId, fmt: str) -> Response:
     run = _succeeded(_run(run_id, who))
     with reading() as db:
         art = db.scalar(select(Artifact).where(Artifact.run_id == run.id,
-                                               Artifact.name == "result.npz"))
+                                               Artifact.name == RESULT_NAME))
         session = db.get(SessionRecord, run.session_id)
         subject = db.get(Subject, session.subject_id) if session and session.subject_id else None
         body = {"height_m": subject.height_m, "mass_kg": subject.mass_kg} if subject else None
@@ -219,9 +219,7 @@ async def run_export(who: Caller, run_id: RowId, fmt: str) -> Response:
         raise HTTPException(status.HTTP_404_NOT_FOUND, f"run {run_id} has no result archive")
 
     def build() -> bytes:
-        raw = open_blob_store().read_bytes(art.blob_key)
-        with np.load(io.BytesIO(raw), allow_pickle=False) as z:
-            arrays = {k: z[k] for k in z.files}
+        arrays = Result.load(open_blob_store().read_bytes(art.blob_key))
         return export(arrays, fmt.lower(), body, name=f"run-{run.id}")
 
     data = await run_in_threadpool(build)

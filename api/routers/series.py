@@ -4,10 +4,8 @@ moments — computed by services.analysis.series from the run's result and its s
 from __future__ import annotations
 
 import functools
-import io
 from typing import Any
 
-import numpy as np
 from fastapi import APIRouter, HTTPException, status
 from fastapi.concurrency import run_in_threadpool
 from pydantic import BaseModel, Field
@@ -17,6 +15,7 @@ from api.deps import Caller
 from api.routers.runs import _run, _succeeded
 from api.schemas import ErrorOut, RowId
 from services.analysis.series import frame_series
+from services.result import RESULT_NAME, Result
 from services.sensors.format import SessionInvalid, load_session
 from services.store.blobs import open_blob_store
 from services.store.db import reading
@@ -53,8 +52,7 @@ def _series(run_id: int, result_key: str, session_key: str, session_format: str
             ) -> dict[str, Any]:
     """The series of one run (its result and session never change once it succeeded)."""
     blobs = open_blob_store()
-    with np.load(io.BytesIO(blobs.read_bytes(result_key)), allow_pickle=False) as z:
-        arrays = {k: z[k] for k in z.files}
+    arrays = Result.load(blobs.read_bytes(result_key))
     try:
         with blobs.local_path(session_key, suffix=f".{session_format}") as path:
             session = load_session(path)
@@ -74,7 +72,7 @@ async def run_series(who: Caller, run_id: RowId) -> SeriesOut:
     def keys() -> tuple[str | None, SessionRecord | None]:
         with reading() as db:
             art = db.scalar(select(Artifact.blob_key).where(Artifact.run_id == run.id,
-                                                            Artifact.name == "result.npz"))
+                                                            Artifact.name == RESULT_NAME))
             return art, db.get(SessionRecord, run.session_id)
 
     result_key, record = await run_in_threadpool(keys)

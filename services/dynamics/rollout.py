@@ -37,7 +37,6 @@ from services.dynamics.state_difference import SimState
 from services.dynamics.wbc import WholeBodyController
 from services.motion.soles import sole_world
 
-RESULT_KEYS = ("root_pos", "joint_quat", "joint_pos", "torque", "grf", "contact", "source")
 ROOT_KEY = KEY_JOINTS.index(0)
 FOOT_KEYS = (KEY_JOINTS.index(FOOT_JOINTS[0]), KEY_JOINTS.index(FOOT_JOINTS[1]))
 

@@ -10,9 +10,8 @@ from typing import Any
 import numpy as np
 
 from services.body.skeleton import NUM_JOINTS, PARENTS, REST_OFFSETS, TEMPLATE_HEIGHT_M
+from services.result import REQUIRED
 from services.signals import GRAVITY
-
-REQUIRED = ("fps", "root_pos", "joint_quat", "joint_pos")
 
 
 @dataclass(frozen=True)

@@ -2,43 +2,13 @@
 
 from __future__ import annotations
 
-from typing import Any
-
 import numpy as np
 from sqlalchemy import delete, select
 from sqlalchemy.orm import Session
 
 from services.store.models import RunFrames
 
-FIELDS = ("root_pos", "joint_quat", "joint_pos", "torque", "grf", "contact", "source")
 CHUNK_FRAMES = 300  # 5 s at 60 Hz
-
-
-def frame_arrays(arrays: dict[str, Any]) -> tuple[dict[str, np.ndarray], int]:
-    """The per-frame fields among a pipeline's result arrays, as float32, and the frame count.
-
-    Every present field must have the same first dimension; unknown names are left out.
-    """
-    out: dict[str, np.ndarray] = {}
-    frames: int | None = None
-    for name in FIELDS:
-        if name not in arrays:
-            continue
-        try:
-            arr = np.asarray(arrays[name], dtype=np.float32)
-        except (TypeError, ValueError) as e:
-            raise ValueError(f"result array {name!r} is not numeric ({e})") from None
-        if arr.ndim == 0:
-            raise ValueError(f"result array {name!r} is a scalar; expected one row per frame")
-        if frames is None:
-            frames = arr.shape[0]
-        elif arr.shape[0] != frames:
-            raise ValueError(f"result array {name!r} has {arr.shape[0]} frames; "
-                             f"the others have {frames}")
-        out[name] = np.ascontiguousarray(arr)
-    if frames is None:
-        raise ValueError("the result has none of the per-frame arrays " + ", ".join(FIELDS))
-    return out, frames
 
 
 def layout(arrays: dict[str, np.ndarray]) -> dict[str, list[int]]:

@@ -10,8 +10,9 @@ from services.dynamics.amp import Discriminator
 from services.dynamics.env import OBS_DIM, BaseControl, HumanoidEnv
 from services.dynamics.policy import ActorCritic
 from services.dynamics.reference import Reference
-from services.dynamics.rollout import RESULT_KEYS, DynamicsNet, RecoveryConfig, rollout
+from services.dynamics.rollout import DynamicsNet, RecoveryConfig, rollout
 from services.motion.procedural import generate_motion
+from services.result import FRAME_FIELDS, Result
 
 
 @pytest.fixture(scope="module")
@@ -34,7 +35,8 @@ def test_result_layout_and_no_external_force(ref, net):
     T = ref.num_frames
     shapes = {"root_pos": (T, 3), "joint_quat": (T, 24, 4), "joint_pos": (T, 24, 3),
               "torque": (T, 23, 3), "grf": (T, 2, 3), "contact": (T, 2), "source": (T,)}
-    for k in RESULT_KEYS:
+    assert Result.from_arrays(out).num_frames == T  # the RESULT contract holds
+    for k in FRAME_FIELDS:
         assert out[k].shape == shapes[k] and np.isfinite(out[k]).all(), k
     assert float(out["fps"]) == 60.0
     assert not env.data.xfrc_applied.any() and not env.data.qfrc_applied.any()
