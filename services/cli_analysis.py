@@ -109,7 +109,7 @@ def import_c3d(
     up: str = typer.Option(None, help="the file's vertical axis, x/y/z (default: detected)"),
 ) -> None:
     """Import a C3D recording as a session with virtual wearables and lab truth."""
-    from services.sensors.lab import import_c3d as run
+    from services.lab import import_c3d as run
 
     try:
         session = run(file, out, height_m=height, mass_kg=mass, marker_set=marker_set, up=up)
@@ -131,7 +131,7 @@ def import_opensim(
                                           "to feet"),
 ) -> None:
     """Import an OpenSim .trc + .mot / .sto pair as a session with virtual wearables."""
-    from services.sensors.lab import import_opensim as run
+    from services.lab import import_opensim as run
 
     try:
         session = run(markers, grf, out, height_m=height, mass_kg=mass, marker_set=marker_set,
@@ -173,8 +173,8 @@ def eval_lab(
                                                "(default: shipped)"),
 ) -> None:
     """Run the platform on real gait-lab recordings and score it against the lab."""
-    from services.analysis import lab_windows as lw
-    from services.analysis import validation_lab as vl
+    from services.lab import validation as vl
+    from services.lab import windows as lw
     from services.settings import get_settings
     from services.weights.manifest import model_version
 
@@ -206,8 +206,8 @@ def eval_lab(
 def _eval_windows(recs: list, window: float, kinematics: Path | None, out: Path, old: str,
                   as_json: bool) -> None:
     """`grip eval lab --window`: write the benchmark's section of `out` and print it."""
-    from services.analysis import lab_windows as lw
     from services.kinematics.infer import load_model
+    from services.lab import windows as lw
     from services.settings import get_settings
     from services.weights.manifest import model_version
 

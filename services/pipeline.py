@@ -19,7 +19,6 @@ from typing import Any
 
 import numpy as np
 
-from services.body.skeleton import Skeleton
 from services.result import Result
 
 Progress = Callable[[str, float], None]
@@ -66,6 +65,7 @@ def _validate(ctx: Context, progress: StageProgress) -> None:
 
 
 def _kinematics(ctx: Context, progress: StageProgress) -> None:
+    from services.body.skeleton import Skeleton
     from services.kinematics.infer import estimate
 
     s = ctx.session
@@ -131,7 +131,7 @@ STAGES: list[tuple[str, Callable[[Context, StageProgress], None]]] = [
     ("analysis", _analysis),
     ("render", _render),
 ]
-RENDER_STAGE = "render"
+RENDER_STAGE = "render"  # its own task on its own queue in the platform (workers/)
 
 
 def _report(on_progress: Progress | None, name: str, index: int, count: int,
@@ -196,19 +196,27 @@ def _run_stages(ctx: Context, names: list[str], on_progress: Progress | None,
 
 def process(session_path: Path, on_progress: Progress | None = None,
             cancelled: Callable[[], bool] | None = None,
-            video: Path | None = None) -> PipelineResult:
+            video: Path | None = None, stages: list[str] | None = None) -> PipelineResult:
     """Run the stages on a session file; reports (stage, overall progress 0–1) as it goes.
 
     The render stage runs only when `video` is given (the preview MP4 is written there);
     without it the run ends after analysis at progress (n − 1)/n, and the platform renders the
-    stored result later with `render_result`. Raises services.sensors.format.SessionInvalid for
-    bad input and PipelineCancelled when `cancelled()` turns true.
+    stored result later with `render_result`. `stages` runs only those (in STAGES order; the
+    lab's kinematic baseline leaves dynamics out). Raises services.sensors.format.SessionInvalid
+    for bad input, ValueError for an unknown stage and PipelineCancelled when `cancelled()`
+    turns true.
     """
     from services.settings import get_settings
     from services.weights.manifest import model_version
 
     ctx = Context(session_path=Path(session_path), video_path=video)
     names = [n for n in stage_names() if video is not None or n != RENDER_STAGE]
+    if stages is not None:
+        unknown = sorted(set(stages) - set(stage_names()))
+        if unknown:
+            raise ValueError(f"unknown stage(s) {', '.join(unknown)}; the stages are "
+                             + ", ".join(stage_names()))
+        names = [n for n in names if n in stages]
     timings = _run_stages(ctx, names, on_progress, cancelled)
     ctx.metrics["timings_s"] = timings
     return PipelineResult(arrays=Result.from_arrays(ctx.arrays), metrics=ctx.metrics,

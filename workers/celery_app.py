@@ -8,14 +8,13 @@ from typing import Any
 
 from celery import Celery
 
+from services.pipeline import RENDER_STAGE
 from services.settings import get_settings
 from workers import embedded_broker
 
 PROCESS_TASK = "grip.process_run"
 RENDER_TASK = "grip.render_run"
 WATCHDOG_TASK = "grip.watchdog"
-RENDER_STAGE = "render"  # services.pipeline.RENDER_STAGE (not imported here: no torch in the
-# worker's parent process)
 TIME_LIMIT_GRACE_S = 30.0
 SOCKET_SCHEME = "redis+socket://"
 WORKER_UP_TIMEOUT_S = 120.0

@@ -172,7 +172,7 @@ def _write_c3d(a: dict[str, np.ndarray], fps: float, height: float, mass: float 
 
 
 def _trc(a: dict[str, np.ndarray], fps: float, name: str) -> str:
-    from services.sensors.lab import trc_text
+    from services.formats.opensim import trc_text
 
     return trc_text({n: a["joint_pos"][:, j] for j, n in enumerate(JOINT_NAMES)}, fps,
                     name=name, units="mm", up="y")
@@ -188,7 +188,7 @@ def mot_columns(a: dict[str, np.ndarray], fps: float) -> dict[str, np.ndarray]:
             for side in SIDES:
                 cols[f"{joint}_{comp}_{side[0]}"] = angles[side][joint][:, c]
     if "grf" in a:
-        from services.sensors.lab import up_rotation
+        from services.formats.axes import up_rotation
 
         to_opensim = up_rotation("y").T  # ours → OpenSim (x forward, y up, z right)
         f = a["grf"] @ to_opensim.T

@@ -9,7 +9,7 @@ from pathlib import Path
 
 import numpy as np
 
-from services.sensors import lab
+from services import lab
 
 # Marker gaps written as empty cells in every variant: (marker, first frame, last frame).
 GAPS = (("LFIN", 50, 80), ("LTHI", 120, 124), ("RFIN", 0, 10_000))

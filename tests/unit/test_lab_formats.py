@@ -12,9 +12,9 @@ import pytest
 import typer
 from typer.testing import CliRunner
 
-from services.analysis.validation_lab import realdata_dir
+from services import lab
 from services.cli_analysis import register
-from services.sensors import lab
+from services.lab.validation import realdata_dir
 
 REAL = realdata_dir()
 pytestmark = pytest.mark.skipif(not (REAL / "gaitalytics" / "test_small.c3d").exists(),

@@ -12,16 +12,16 @@ import pytest
 import typer
 from typer.testing import CliRunner
 
-from services import signals
+from services import lab, signals
 from services.analysis import clinical_angles as ca
-from services.analysis import lab_control as lc
 from services.analysis.gait import analyse
-from services.analysis.validation_lab import event_errors, import_fidelity, realdata_dir
 from services.body import rotations as rot
 from services.body.skeleton import Skeleton
 from services.cli_analysis import register
+from services.lab import control as lc
+from services.lab.validation import event_errors, import_fidelity, realdata_dir
 from services.motion.procedural import generate
-from services.sensors import lab, synth
+from services.sensors import synth
 from services.sensors.format import load_and_validate, validate, write_session
 
 SUBJECT = lc.CONTROL_SUBJECT
@@ -207,7 +207,7 @@ def test_real_plug_in_gait_recording():
     assert s.meta.devices["left_wrist"]["synthetic"] is False
     # joint centres against Plug-in Gait's own (femur origin = knee, tibia origin = ankle)
     rec = lab.read_c3d(REAL / "gaitalytics" / "test_small.c3d")
-    from services.sensors.lab.session import _Frames
+    from services.lab.session import _Frames
 
     fr = _Frames(np.arange(s.num_frames) / 60.0, np.arange(s.num_frames) / 60.0 * rec.rate)
     for j, label in ((4, "LFEO"), (5, "RFEO"), (7, "LTIO"), (8, "RTIO")):
@@ -289,7 +289,7 @@ def _as_prediction(s, shift_frames: int = 0, speed_scale: float = 1.0,
 
 
 def test_scores_measure_what_they_say(synthetic):
-    from services.analysis.validation_lab import score
+    from services.lab.validation import score
 
     s = lab.lab_session(lab.read_c3d(synthetic[0]))
     exact = score(s, _as_prediction(s))
@@ -310,7 +310,7 @@ def test_scores_measure_what_they_say(synthetic):
 
 
 def test_eval_lab_command_writes_the_report(synthetic, tmp_path, monkeypatch):
-    from services.analysis import validation_lab as vl
+    from services.lab import validation as vl
     from services.sensors.format import load_session
 
     def fake(path: Path) -> vl.PlatformRun:
@@ -331,7 +331,7 @@ def test_eval_lab_command_writes_the_report(synthetic, tmp_path, monkeypatch):
 
 
 def test_a_later_start_that_cannot_run_is_noted_not_raised(synthetic, monkeypatch):
-    from services.analysis import validation_lab as vl
+    from services.lab import validation as vl
     from services.sensors.format import load_session
 
     def fake(path: Path) -> vl.PlatformRun:
@@ -346,7 +346,7 @@ def test_a_later_start_that_cannot_run_is_noted_not_raised(synthetic, monkeypatc
 
 def test_the_kinematic_baseline_runs_without_dynamics_weights(synthetic, tmp_path,
                                                               monkeypatch):
-    from services.analysis import validation_lab as vl
+    from services.lab import validation as vl
     from services.settings import get_settings
 
     weights = tmp_path / "weights"
@@ -366,7 +366,7 @@ def test_the_kinematic_baseline_runs_without_dynamics_weights(synthetic, tmp_pat
 
 
 def test_a_session_started_later_keeps_its_truth_in_step(synthetic):
-    from services.analysis.validation_lab import trim_start
+    from services.lab.validation import trim_start
 
     s = lab.lab_session(lab.read_c3d(synthetic[0]))
     k = 27

@@ -1,4 +1,4 @@
-"""`grip eval lab --window` (services.analysis.lab_windows): window starts at random phases
+"""`grip eval lab --window` (services.lab.windows): window starts at random phases
 within the recording, cutting with the truth, errors that are zero for the truth and scale
 with a wrong speed, and the command writing its section of docs/validation.md."""
 
@@ -12,10 +12,10 @@ import pytest
 import typer
 from typer.testing import CliRunner
 
-from services.analysis import lab_control as lc
-from services.analysis import lab_windows as lw
 from services.body.skeleton import Skeleton
 from services.cli_analysis import register
+from services.lab import control as lc
+from services.lab import windows as lw
 from services.sensors.format import Session
 from services.signals import contact_runs
 

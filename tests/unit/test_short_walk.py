@@ -10,14 +10,14 @@ import pytest
 import typer
 from typer.testing import CliRunner
 
+from services import lab
 from services.analysis.gait import analyse
 from services.analysis.report import format_report
-from services.analysis.validation_lab import realdata_dir
 from services.cli_analysis import register
+from services.lab.validation import realdata_dir
 from services.motion.activities import Stand, Walk
 from services.motion.gait_params import GaitParams, Subject, resolve_gait
 from services.motion.procedural import generate
-from services.sensors import lab
 
 SUBJECT = Subject(1.75, 72.0)
 GAIT = GaitParams(speed=1.25, cadence=110.0, step_width=0.12)

@@ -16,26 +16,11 @@ from pathlib import Path
 import numpy as np
 
 from services.analysis.events import SIDES
-from services.sensors.lab.marker_set import PELVIS_ROLES, MarkerSet, choose_marker_set
-from services.sensors.lab.opensim import (
-    external_loads,
-    mot_plates,
-    read_mot,
-    read_opensim,
-    read_trc,
-    trc_text,
-    write_trc,
-)
-from services.sensors.lab.recording import (
-    IC,
-    TO,
-    UNIT_M,
-    LabImportError,
-    LabRecording,
-    Plate,
-    _to_world,
-    up_rotation,
-)
+from services.formats.axes import UNIT_M, to_world, up_rotation
+from services.formats.opensim import read_mot, read_trc, trc_text, write_trc
+from services.lab.marker_set import PELVIS_ROLES, MarkerSet, choose_marker_set
+from services.lab.opensim import external_loads, mot_plates, read_opensim
+from services.lab.recording import IC, TO, LabImportError, LabRecording, Plate
 
 __all__ = ["detect_up", "external_loads", "mot_plates", "read_c3d", "read_mot", "read_opensim",
            "read_trc", "trc_text", "write_trc"]
@@ -102,7 +87,7 @@ def read_c3d(path: str | Path, up: str | None = None) -> LabRecording:
         up = detect_up(rec.markers, choose_marker_set(rec))
     M = up_rotation(up)
     rec.up = up
-    rec.markers = {n: _to_world(v, M) for n, v in rec.markers.items()}
+    rec.markers = {n: to_world(v, M) for n, v in rec.markers.items()}
     for n, v in outputs.items():
         rec.outputs[n] = v  # angles (deg) and moments stay in the lab model's own frames
     mu = str(point.get("MOMENT_UNITS", {}).get("value", ["Nmm"])[0]).strip().lower()
@@ -132,9 +117,9 @@ def read_c3d(path: str | Path, up: str | None = None) -> LabRecording:
     rec.events.sort()
     for i, pl in enumerate(c["data"]["platform"]):
         pscale = UNIT_M.get(str(pl["unit_position"]).strip().lower(), 0.001)
-        force = _to_world(np.asarray(pl["force"]).T, M)
-        cop = _to_world(np.asarray(pl["center_of_pressure"]).T * pscale, M)
-        corners = _to_world(np.asarray(pl["corners"]).T * pscale, M)
+        force = to_world(np.asarray(pl["force"]).T, M)
+        cop = to_world(np.asarray(pl["center_of_pressure"]).T * pscale, M)
+        corners = to_world(np.asarray(pl["corners"]).T * pscale, M)
         arate = float(np.ravel(p["ANALOG"]["RATE"]["value"])[0])
         rec.plates.append(Plate(force=force, cop=cop, rate=arate, corners=corners,
                                 name=f"plate {i + 1}"))

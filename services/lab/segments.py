@@ -23,9 +23,7 @@ from services.analysis.clinical_angles import cardan_yxz
 from services.analysis.events import SIDES
 from services.body import rotations as rot
 from services.body.skeleton import NUM_JOINTS, Skeleton, local_from_global
-from services.motion.bvh import euler_angles
-from services.motion.upper_body import upper_body
-from services.sensors.lab.geometry import (
+from services.lab.geometry import (
     ANKLE,
     ELBOW,
     EZ,
@@ -39,8 +37,10 @@ from services.sensors.lab.geometry import (
     _segment_quat,
     unit,
 )
-from services.sensors.lab.marker_set import MarkerSet
-from services.sensors.lab.recording import LabImportError, LabRecording
+from services.lab.marker_set import MarkerSet
+from services.lab.recording import LabImportError, LabRecording
+from services.motion.bvh import euler_angles
+from services.motion.upper_body import upper_body
 from services.signals import contact_runs, lowpass
 
 MARKER_RADIUS_M = 0.007

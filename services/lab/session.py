@@ -32,8 +32,7 @@ from services.analysis.events import SIDES, SideEvents, contact_from_events
 from services.analysis.exports import progression_heading
 from services.body import rotations as rot
 from services.body.skeleton import NUM_JOINTS, Skeleton
-from services.sensors.format import Session, SessionMeta, Subject, write_session
-from services.sensors.lab.contact import (
+from services.lab.contact import (
     CONTACT_N,
     _belt_velocity,
     _feet_on_plates,
@@ -42,17 +41,17 @@ from services.sensors.lab.contact import (
     still_feet,
     zeni_events,
 )
-from services.sensors.lab.geometry import ANKLE, ELBOW, HIP, KNEE, SHOULDER, WRIST
-from services.sensors.lab.marker_set import (
+from services.lab.geometry import ANKLE, ELBOW, HIP, KNEE, SHOULDER, WRIST
+from services.lab.marker_set import (
     LEG_ROLES,
     PELVIS_ROLES,
     MarkerSet,
     choose_marker_set,
     missing_markers_message,
 )
-from services.sensors.lab.readers import read_c3d, read_opensim
-from services.sensors.lab.recording import IC, TO, LabImportError, LabRecording
-from services.sensors.lab.segments import (
+from services.lab.readers import read_c3d, read_opensim
+from services.lab.recording import IC, TO, LabImportError, LabRecording
+from services.lab.segments import (
     ARM_SWING_GAIN,
     _arm_centres,
     _assemble,
@@ -63,6 +62,7 @@ from services.sensors.lab.segments import (
     _valid_span,
     flat_foot,
 )
+from services.sensors.format import Session, SessionMeta, Subject, write_session
 from services.sensors.synth import insole_cop, split_grf
 from services.signals import GRAVITY, contact_runs, second_difference
 

@@ -13,7 +13,8 @@ import_opensim) and `gaitmap` (the gaitmap reader). The public names are re-expo
 
 from __future__ import annotations
 
-from services.sensors.lab.contact import (
+from services.formats.axes import UNIT_M, UP_ROTATIONS, up_rotation
+from services.lab.contact import (
     CONTACT_N,
     FORCE_LOWPASS_HZ,
     PLATE_CLEAR_M,
@@ -27,7 +28,7 @@ from services.sensors.lab.contact import (
     still_feet,
     zeni_events,
 )
-from services.sensors.lab.gaitmap import (
+from services.lab.gaitmap import (
     FOOT_ARM_GAIN,
     GAITMAP_IMU_RATE,
     GAITMAP_MOCAP_RATE,
@@ -38,7 +39,7 @@ from services.sensors.lab.gaitmap import (
     gyro_events,
     read_gaitmap,
 )
-from services.sensors.lab.geometry import (
+from services.lab.geometry import (
     ANKLE,
     ELBOW,
     EX,
@@ -52,7 +53,7 @@ from services.sensors.lab.geometry import (
     WRIST,
     unit,
 )
-from services.sensors.lab.marker_set import (
+from services.lab.marker_set import (
     LEG_ROLES,
     MARKER_SET_DIR,
     PELVIS_ROLES,
@@ -61,7 +62,7 @@ from services.sensors.lab.marker_set import (
     load_marker_set,
     marker_sets,
 )
-from services.sensors.lab.readers import (
+from services.lab.readers import (
     detect_up,
     external_loads,
     read_c3d,
@@ -71,17 +72,8 @@ from services.sensors.lab.readers import (
     trc_text,
     write_trc,
 )
-from services.sensors.lab.recording import (
-    IC,
-    TO,
-    UNIT_M,
-    UP_ROTATIONS,
-    LabImportError,
-    LabRecording,
-    Plate,
-    up_rotation,
-)
-from services.sensors.lab.segments import (
+from services.lab.recording import IC, TO, LabImportError, LabRecording, Plate
+from services.lab.segments import (
     ANKLE_WIDTH_FRAC,
     ARM_SWING_GAIN,
     FLAT_QUANTILE,
@@ -94,7 +86,7 @@ from services.sensors.lab.segments import (
     calibrate_to,
     flat_foot,
 )
-from services.sensors.lab.session import FPS, import_c3d, import_opensim, lab_session
+from services.lab.session import FPS, import_c3d, import_opensim, lab_session
 
 __all__ = [
     "ANKLE",

@@ -19,13 +19,13 @@ from scipy.signal import find_peaks
 from services.analysis.events import SIDES, SideEvents, contact_from_events
 from services.body import rotations as rot
 from services.body.skeleton import NUM_JOINTS, Skeleton
+from services.lab.contact import STILL_S
+from services.lab.geometry import ELBOW, EX, EZ, WRIST
+from services.lab.recording import IC, TO, LabImportError
+from services.lab.segments import TRUNK_LEAN_RAD
+from services.lab.session import FPS, _Frames
 from services.motion.upper_body import upper_body
 from services.sensors.format import Session, SessionMeta, Subject
-from services.sensors.lab.contact import STILL_S
-from services.sensors.lab.geometry import ELBOW, EX, EZ, WRIST
-from services.sensors.lab.recording import IC, TO, LabImportError
-from services.sensors.lab.segments import TRUNK_LEAN_RAD
-from services.sensors.lab.session import FPS, _Frames
 from services.sensors.odometry import positions, zupt_velocity
 from services.sensors.synth import insole_cop
 from services.signals import GRAVITY, contact_runs, lowpass, second_difference

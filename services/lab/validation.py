@@ -1,6 +1,6 @@
 """`grip eval lab`: the platform run on real gait-lab recordings, scored against the lab.
 
-Each recording is imported (services.sensors.lab) into a session of virtual wearables with
+Each recording is imported (services.lab) into a session of virtual wearables with
 the lab's truth, processed by the platform (services.pipeline; without DynamicsNet weights,
 every stage but dynamics), and scored:
 
@@ -44,6 +44,7 @@ from services.analysis import clinical_angles as ca
 from services.analysis.events import SIDES, detect_events, match_events
 from services.analysis.gait import analyse
 from services.analysis.metrics import align_xy
+from services.result import Result
 from services.sensors.format import SESSION_ARRAYS, Session, write_session
 from services.signals import GRAVITY, contact_runs, lowpass
 
@@ -78,7 +79,7 @@ CONTROL = Recording("synthetic control", "control", ())
 
 
 def default_recordings(root: Path | None = None) -> list[Recording]:
-    """The control (a known procedural walk through the same C3D import, lab_control) and
+    """The control (a known procedural walk through the same C3D import, lab.control) and
     every shared real recording."""
     return [CONTROL, *shared_recordings(root)]
 
@@ -130,8 +131,8 @@ def recordings_from_paths(paths: list[Path]) -> list[Recording]:
 
 
 def import_recording(rec: Recording, workdir: Path) -> Session:
-    """The recording's session (services.sensors.lab)."""
-    from services.sensors import lab
+    """The recording's session (services.lab)."""
+    from services import lab
 
     if rec.kind == "c3d":
         return lab.lab_session(lab.read_c3d(rec.paths[0]))
@@ -148,7 +149,7 @@ def import_recording(rec: Recording, workdir: Path) -> Session:
     if rec.kind == "gaitmap":
         return lab.read_gaitmap(rec.paths[0])
     if rec.kind == "control":
-        from services.analysis.lab_control import control_angles, control_trial, write_c3d
+        from services.lab.control import control_angles, control_trial, write_c3d
 
         trial = control_trial()
         session = lab.lab_session(lab.read_c3d(write_c3d(trial, workdir / "control.c3d")))
@@ -161,7 +162,7 @@ def import_recording(rec: Recording, workdir: Path) -> Session:
 class PlatformRun:
     """The platform's RESULT arrays for one session and which stages produced them."""
 
-    arrays: dict[str, np.ndarray]
+    arrays: Result
     stages: list[str]
     note: str = ""
 
@@ -176,14 +177,10 @@ def run_platform(session_path: Path) -> PlatformRun:
     if (get_settings().weights_dir / "dynamics.pt").exists():
         result = pipeline.process(session_path)  # no video: every stage but render
         return PlatformRun(result.arrays, list(result.timings))
-    ctx = pipeline.Context(session_path=Path(session_path))
-    ran = []
-    for name, fn in pipeline.STAGES:
-        if name in ("dynamics", pipeline.RENDER_STAGE):
-            continue
-        fn(ctx, lambda _fraction: None)
-        ran.append(name)
-    return PlatformRun(ctx.arrays, ran, "no DynamicsNet weights: kinematic baseline only")
+    baseline = [n for n in pipeline.stage_names() if n != "dynamics"]
+    result = pipeline.process(session_path, stages=baseline)
+    return PlatformRun(result.arrays, list(result.timings),
+                       "no DynamicsNet weights: kinematic baseline only")
 
 
 # ---------------------------------------------------------------- scores
@@ -528,14 +525,14 @@ def markdown(rows: list[Row], model_version: str = "") -> str:
         f"Pipeline stages run: {', '.join(stages) if stages else 'none'}.",
         "",
         "Each recording is imported into a session of virtual wearables "
-        "(`services/sensors/lab/`): foot and wrist IMUs from marker segment frames "
+        "(`services/lab/`): foot and wrist IMUs from marker segment frames "
         "(free acceleration by double differentiation, 60 Hz), insoles from the force "
         "plates where a plate carries the foot and from a contact + body-weight model "
         "elsewhere. The platform then processes the session and is scored against the "
-        "lab's own measurements (`services/analysis/validation_lab.py`).",
+        "lab's own measurements (`services/lab/validation.py`).",
         "",
         "The *synthetic control* is a procedural walk whose markers, force plate and events "
-        "were written as a C3D (`services/analysis/lab_control.py`) and imported the same way: "
+        "were written as a C3D (`services/lab/control.py`) and imported the same way: "
         "where the platform does well on it and not on the real recordings, the gap is "
         "between real and synthetic signals, not in the import.",
         "",
@@ -644,6 +641,6 @@ def markdown(rows: list[Row], model_version: str = "") -> str:
             parts.append(r.error)
         lines.append(f"* **{r.recording.name}** ({r.recording.kind}): " + "; ".join(
             p for p in parts if p) + ".")
-    lines += ["", "Definitions: see the docstring of `services/analysis/validation_lab.py`; "
+    lines += ["", "Definitions: see the docstring of `services/lab/validation.py`; "
               "clinical angle conventions in `services/analysis/clinical_angles.py`.", ""]
     return "\n".join(lines)

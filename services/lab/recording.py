@@ -4,7 +4,7 @@ in our world (z up, m, N, s from the first marker frame).
 Units and axes: marker units from the file (mm, cm, m: UNIT_M); the vertical axis from the file
 (C3D POINT:Y_SCREEN, OpenSim: y) or, failing that, from the markers (pelvis above heels:
 readers.detect_up); the data is turned into our world (x forward, y left, z up, right-handed)
-by an axis permutation (`up_rotation`). Events are (t, side, IC / TO).
+by an axis permutation (services.formats.axes.up_rotation). Events are (t, side, IC / TO).
 """
 
 from __future__ import annotations
@@ -13,19 +13,13 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-UNIT_M = {"mm": 0.001, "cm": 0.01, "m": 1.0, "meters": 1.0, "millimeters": 0.001}
+from services.formats.axes import FormatError
+
 IC, TO = 0, 1
 
-# ours (x forward, y left, z up) from a file whose vertical axis is `up`: v_ours = M · v_file.
-UP_ROTATIONS = {
-    "z": np.eye(3),
-    "y": np.array([[1.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0.0, 1.0, 0.0]]),
-    "x": np.array([[0.0, 1.0, 0.0], [0.0, 0.0, 1.0], [1.0, 0.0, 0.0]]),
-}
-
-
-class LabImportError(ValueError):
-    """A lab file that cannot be turned into a session; the message says what is wrong."""
+# a lab file that cannot be turned into a session: the file formats' error, so that one
+# `except` covers a file that does not parse and one that parses but cannot be imported
+LabImportError = FormatError
 
 
 @dataclass
@@ -64,22 +58,3 @@ class LabRecording:
     @property
     def num_frames(self) -> int:
         return next(iter(self.markers.values())).shape[0] if self.markers else 0
-
-
-# ---------------------------------------------------------------- axes and units
-
-
-def up_rotation(up: str) -> np.ndarray:
-    """Rotation (3, 3) taking a file's coordinates with vertical axis `up` ('x', 'y', 'z', or
-    '-x', …) to ours (z up), by an axis permutation (and a half turn for '-')."""
-    u = up.strip().lower()
-    neg = u.startswith("-")
-    u = u.lstrip("+-")
-    if u not in UP_ROTATIONS:
-        raise LabImportError(f"up axis {up!r} must be x, y or z (optionally signed)")
-    m = UP_ROTATIONS[u]
-    return np.diag([1.0, -1.0, -1.0]) @ m if neg else m
-
-
-def _to_world(x: np.ndarray, m: np.ndarray) -> np.ndarray:
-    return np.asarray(x, dtype=np.float64) @ m.T

@@ -237,14 +237,14 @@ def pooled(rows: list[WindowRow], mode: str, metric: str) -> tuple[float | None,
 def evaluate_windows(recordings: list, window_s: float, model: Any = None,
                      seed: int = WINDOW_SEED, synthetic: int = SYNTHETIC_CLIPS
                      ) -> tuple[list[WindowRow], WindowRow]:
-    """The window benchmark on recordings (validation_lab.Recording; the control skipped: the
+    """The window benchmark on recordings (validation.Recording; the control skipped: the
     synthetic clips stand for it) and on `synthetic` synthetic clips; failures are recorded
     in the rows, not raised."""
     import tempfile
     from pathlib import Path
 
-    from services.analysis.validation_lab import import_recording
     from services.kinematics.infer import shipped_model
+    from services.lab.validation import import_recording
 
     model = model or shipped_model()
     rng = np.random.default_rng(seed)
@@ -303,7 +303,7 @@ def markdown_section(rows: list[WindowRow], synth: WindowRow, window_s: float,
              "without it (*network*: KinematicsNet's own velocity); and "
              f"{SYNTHETIC_CLIPS} synthetic {window_s:g} s clips that start mid-stride. "
              "Cells: median / 90th percentile over windows (windows scored). Definitions: "
-             "`services/analysis/lab_windows.py`.", "", head, "|---|---|---|---|---|---|"]
+             "`services/lab/windows.py`.", "", head, "|---|---|---|---|---|---|"]
     for name, group in (("gait-lab recordings (pooled)", lab),
                         ("all shared recordings (pooled)", real), ("synthetic clips", [synth])):
         for mode in MODES:

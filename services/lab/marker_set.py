@@ -17,9 +17,9 @@ import numpy as np
 import yaml
 
 from services.analysis.events import SIDES
-from services.sensors.lab.recording import LabImportError, LabRecording
+from services.lab.recording import LabImportError, LabRecording
 
-MARKER_SET_DIR = Path(__file__).resolve().parent.parent / "marker_sets"
+MARKER_SET_DIR = Path(__file__).resolve().parent / "marker_sets"
 
 
 @dataclass(frozen=True)

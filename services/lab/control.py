@@ -14,12 +14,13 @@ from pathlib import Path
 
 import numpy as np
 
+from services import lab
 from services.body import rotations as rot
 from services.motion.activities import Activity, Stand, Walk
 from services.motion.clip import Motion
 from services.motion.gait_params import GaitParams, Subject
 from services.motion.procedural import generate
-from services.sensors import lab, synth
+from services.sensors import synth
 from services.signals import contact_runs
 
 RATE, ANALOG_RATE = 100.0, 200.0

@@ -14,9 +14,9 @@ import numpy as np
 from scipy.signal import find_peaks
 
 from services.analysis.events import SIDES, SideEvents
-from services.sensors.lab.geometry import unit
-from services.sensors.lab.recording import LabRecording
-from services.sensors.lab.segments import _Body
+from services.lab.geometry import unit
+from services.lab.recording import LabRecording
+from services.lab.segments import _Body
 from services.signals import contact_runs, lowpass
 
 FORCE_LOWPASS_HZ = 25.0

@@ -1,0 +1,28 @@
+"""services.pipeline.process: a chosen subset of the stages, in order, and a checked RESULT."""
+
+from pathlib import Path
+
+import pytest
+
+from services import pipeline
+from services.result import Result
+from services.sensors.example import standing_session
+from services.sensors.format import write_session
+
+
+def test_process_runs_only_the_stages_asked_for(tmp_path: Path) -> None:
+    path = write_session(standing_session(2.0), tmp_path / "standing.npz")
+    seen: list[str] = []
+    out = pipeline.process(path, on_progress=lambda name, _f: seen.append(name),
+                           stages=["analysis", "kinematics", "validate"])
+    assert list(out.timings) == ["validate", "kinematics", "analysis"]  # STAGES order
+    assert "dynamics" not in seen and "render" not in seen
+    assert isinstance(out.arrays, Result) and "torque" not in out.arrays
+    assert out.arrays.num_frames == 120 and "gait" in out.metrics
+    back = Result.load(out.save(tmp_path / "result.npz"))
+    assert set(back) == set(out.arrays)
+
+
+def test_an_unknown_stage_is_named() -> None:
+    with pytest.raises(ValueError, match="unknown stage.*physics.*the stages are validate"):
+        pipeline.process(Path("unused.npz"), stages=["physics"])
