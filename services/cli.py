@@ -159,20 +159,18 @@ def train_dynamics(
     lr: float = typer.Option(1e-4, help="initial learning rate (adapted towards target_kl); "
                                         "a warm start wants the lr its source ended at"),
     velocity_lead: bool = typer.Option(True, help="base targets lead by (kd / kp) · the "
-                                                  "estimate's joint rates (off: run 1)"),
-    odometry: bool = typer.Option(True, help="references with the foot-IMU odometry fusion "
-                                             "(off: runs 1 and 2)"),
+                                                  "estimate's joint rates"),
+    odometry: bool = typer.Option(True, help="references with the foot-IMU odometry fusion"),
     fall_distance: float = typer.Option(1.0, help="terminate when a body is this far from the "
-                                                  "truth, m (run 1: 0.5)"),
-    min_root_height: float = typer.Option(0.5, help="terminate when the pelvis is this low, m "
-                                                    "(run 1: 0.3)"),
+                                                  "truth, m"),
+    min_root_height: float = typer.Option(0.5, help="terminate when the pelvis is this low, m"),
     anchor_xy: bool = typer.Option(True, help="imitation positions and the termination "
                                               "distance ignore the horizontal drift from the "
-                                              "truth (off: runs 1-2)"),
+                                              "truth"),
     root_vel_reward: bool = typer.Option(True, help="reward the pelvis's horizontal velocity "
-                                                    "(env.ROOT_VEL_WEIGHTS; off: runs 1-3a)"),
+                                                    "(env.ROOT_VEL_WEIGHTS)"),
     update_threads: int = typer.Option(2, help="torch threads of the PPO update (the env "
-                                               "workers idle meanwhile; runs 1-2: 1)"),
+                                               "workers idle meanwhile)"),
 ) -> None:
     """Train DynamicsNet with PPO + AMP on vectorised MuJoCo environments; resumable."""
     from services.dynamics.env import BaseControl

@@ -6,7 +6,7 @@ unbiased estimate for a contact signal sampled at `fps`. A loss of contact short
 MIN_SWING_S is not a swing and is filled (a simulated heel strike rebounds off the floor for
 0.07-0.15 s), then a contact shorter than MIN_STANCE_S is not a stance and is dropped (a toe
 scuffing in swing); walking swings last 0.3 s and more, stances 0.4 s and more. On 40 unseen
-synthetic sessions processed by DynamicsNet (run 3b) this took the initial contacts found
+synthetic sessions processed by DynamicsNet this took the initial contacts found
 from 664 to 466 against the truth's 431 (with 0.06 s for both: 664), and the median cadence
 error from 19 to 4 %. A run that touches the start or end of the recording has no observed
 event there.

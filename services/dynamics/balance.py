@@ -6,9 +6,9 @@ step this module computes joint torques that make the stance legs do that. The s
 those touching the floor in the simulation *and* loaded by the person (the insole's contact at
 that frame; without insoles the simulation's alone): a foot the insole reports lifted gets no
 share of the weight even while the simulated one still touches, so the humanoid lets go of it
-when the person did (40 unseen sessions, policy run 3b: G-MPJPE 551 -> 500 mm, vGRF error
-21.6 -> 20.5 % BW, sliding 4.08 -> 3.97 mm/frame, frames simulated 87.7 -> 87.5 %; it was
-trained with simulated contact alone).
+when the person did (40 unseen sessions, with a policy trained on simulated contact alone:
+G-MPJPE 551 -> 500 mm, vGRF error 21.6 -> 20.5 % BW, sliding 4.08 -> 3.97 mm/frame, frames
+simulated 87.7 -> 87.5 %).
 
 1. Weight support (a Jacobian-transpose "virtual wrench"): the generalised force the root
    needs (its bias — gravity and Coriolis — from `mj_rne`, plus an optional PD on the root's

@@ -73,12 +73,12 @@ class DynamicsTrainConfig:
     # the imitation positions and that distance are taken with the simulated root moved
     # horizontally over the truth's: the policy sees velocity differences only, so its
     # horizontal drift from the truth (the estimate's integrated velocity error) is not its
-    # to correct. Measured with run 2's policy (80 episodes): every terminated episode ended on
-    # the distance, none on the pelvis height; the root-relative pose was then within 0.37 m of
-    # the truth's in a tenth of them (median 0.71 m).
+    # to correct. Over 80 episodes of a policy trained without it, every terminated one ended
+    # on the distance, none on the pelvis height; the root-relative pose was then within 0.37 m
+    # of the truth's in a tenth of them (median 0.71 m).
     anchor_xy: bool = True
     # ... and then the pelvis's horizontal velocity is rewarded instead (env.ROOT_VEL_WEIGHTS):
-    # 30 min of anchor_xy alone (run 3a) raised the simulated frames 76.9 -> 79.1 % but the
+    # 30 min of training with anchor_xy alone raised the simulated frames 76.9 -> 79.1 % but the
     # 10 s drift from the truth went 1.13 -> 1.31 m (16 unseen sessions)
     root_vel_reward: bool = True
     # PHC uses 0.0005; PD tracking of the noisy estimate here draws ~2 kW, where 0.0005 would
@@ -88,7 +88,7 @@ class DynamicsTrainConfig:
     vel_noise: float = 0.05
     checkpoint_minutes: float = 3.0
     # torch threads for the PPO update: both cores, since the env workers idle meanwhile
-    # (25 iterations from run 2: 810 samples/s with 1, 942 with 2); collection stays on one
+    # (25 PPO iterations: 810 samples/s with 1, 942 with 2); collection stays on one
     # thread, because OpenMP spin-waits collapse (10x) whenever anything else wants the cores
     update_threads: int = 2
     max_iterations: int = 0  # 0: until the time budget is spent
