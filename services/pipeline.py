@@ -12,14 +12,14 @@ the stored RESULT instead (`render_result`), on a queue of its own.
 from __future__ import annotations
 
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from services.body.skeleton import Skeleton
+from services.result import Result
 
 Progress = Callable[[str, float], None]
 StageProgress = Callable[[float], None]
@@ -43,18 +43,16 @@ class Context:
 
 @dataclass
 class PipelineResult:
-    """Per-frame arrays (the RESULT.npz contents), metrics, stage timings, model version."""
+    """The RESULT (services.result), metrics, stage timings, model version."""
 
-    arrays: dict[str, np.ndarray]
+    arrays: Result
     metrics: dict[str, Any]
     timings: dict[str, float]
     model_version: str
 
     def save(self, path: Path) -> Path:
-        """Write the arrays as RESULT.npz (atomically)."""
-        from services.atomic import atomic_write
-
-        return atomic_write(path, lambda f: np.savez_compressed(f, **self.arrays))
+        """Write the RESULT archive (atomically)."""
+        return self.arrays.save(path)
 
 
 def _validate(ctx: Context, progress: StageProgress) -> None:
@@ -67,6 +65,7 @@ def _validate(ctx: Context, progress: StageProgress) -> None:
 
 
 def _kinematics(ctx: Context, progress: StageProgress) -> None:
+    from services.body.skeleton import Skeleton
     from services.kinematics.infer import estimate
 
     s = ctx.session
@@ -132,7 +131,7 @@ STAGES: list[tuple[str, Callable[[Context, StageProgress], None]]] = [
     ("analysis", _analysis),
     ("render", _render),
 ]
-RENDER_STAGE = "render"
+RENDER_STAGE = "render"  # its own task on its own queue in the platform (workers/)
 
 
 def _report(on_progress: Progress | None, name: str, index: int, count: int,
@@ -197,29 +196,37 @@ def _run_stages(ctx: Context, names: list[str], on_progress: Progress | None,
 
 def process(session_path: Path, on_progress: Progress | None = None,
             cancelled: Callable[[], bool] | None = None,
-            video: Path | None = None) -> PipelineResult:
+            video: Path | None = None, stages: list[str] | None = None) -> PipelineResult:
     """Run the stages on a session file; reports (stage, overall progress 0–1) as it goes.
 
     The render stage runs only when `video` is given (the preview MP4 is written there);
     without it the run ends after analysis at progress (n − 1)/n, and the platform renders the
-    stored result later with `render_result`. Raises services.sensors.format.SessionInvalid for
-    bad input and PipelineCancelled when `cancelled()` turns true.
+    stored result later with `render_result`. `stages` runs only those (in STAGES order; the
+    lab's kinematic baseline leaves dynamics out). Raises services.sensors.format.SessionInvalid
+    for bad input, ValueError for an unknown stage and PipelineCancelled when `cancelled()`
+    turns true.
     """
     from services.settings import get_settings
     from services.weights.manifest import model_version
 
     ctx = Context(session_path=Path(session_path), video_path=video)
     names = [n for n in stage_names() if video is not None or n != RENDER_STAGE]
+    if stages is not None:
+        unknown = sorted(set(stages) - set(stage_names()))
+        if unknown:
+            raise ValueError(f"unknown stage(s) {', '.join(unknown)}; the stages are "
+                             + ", ".join(stage_names()))
+        names = [n for n in names if n in stages]
     timings = _run_stages(ctx, names, on_progress, cancelled)
     ctx.metrics["timings_s"] = timings
-    return PipelineResult(arrays=ctx.arrays, metrics=ctx.metrics, timings=timings,
-                          model_version=model_version(get_settings().weights_dir))
+    return PipelineResult(arrays=Result.from_arrays(ctx.arrays), metrics=ctx.metrics,
+                          timings=timings, model_version=model_version(get_settings().weights_dir))
 
 
-def render_result(arrays: dict[str, np.ndarray], video: Path,
+def render_result(arrays: Mapping[str, np.ndarray], video: Path,
                   on_progress: Progress | None = None,
                   cancelled: Callable[[], bool] | None = None) -> dict[str, float]:
-    """The render stage alone, on a finished run's result arrays (RESULT.npz contents): writes
+    """The render stage alone, on a finished run's RESULT (or its arrays by name): writes
     the preview MP4 to `video`; reports overall progress from (n − 1)/n to ("done", 1.0).
     Returns the stage timing {"render": s}. Raises PipelineCancelled when cancelled."""
     ctx = Context(session_path=Path(), video_path=Path(video), arrays=dict(arrays))
