@@ -37,6 +37,7 @@ from services.motion.soles import contact_runs
 STILL_FOOT_MPS = 0.3  # without insoles, a foot slower than this (horizontally) stands
 FLAT_BLEND = 0.35  # share of a swing at each end over which the foot turns flat
 ROOT_CUTOFF_HZ = 3.0  # low-pass of the root correction (the load transfer between feet)
+ROOT_Z_CUTOFF_HZ = 4.0  # low-pass of the pelvis height path (twice the step frequency)
 FOOT_KEYS = (KEY_JOINTS.index(FOOT_JOINTS[0]), KEY_JOINTS.index(FOOT_JOINTS[1]))
 
 
@@ -185,6 +186,9 @@ def build_plan(ref: Reference) -> ContactPlan:
     else:  # no stance anywhere: the estimate's path, on its rest height
         correction[:] = 0.0
     root = est_root + _lowpass(correction, fps, ROOT_CUTOFF_HZ)
+    # the estimate's pelvis height is noisy (vertical accelerations of 8 m/s² and more, where
+    # walking has about 3): its height path is low-passed at the step frequency's harmonics
+    root[:, 2] = _lowpass(root[:, 2:3], fps, ROOT_Z_CUTOFF_HZ)[:, 0]
     root_vel = np.gradient(root, dt, axis=0)
     foot_vel = np.gradient(feet, dt, axis=0)
     foot_vel[stance] = 0.0

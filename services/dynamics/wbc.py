@@ -67,6 +67,7 @@ CAPTURE_MAX_M = 0.30
 # a foot the plan puts in stance that is off the floor is driven below it at this speed
 SEEK_DEPTH_M = 0.02
 SEEK_MPS = 0.2
+ORI_GAIN = 0.25  # share of the swing position gain the swing foot's orientation gets
 MAX_CORNER_FORCE = 20.0  # quarter body weights
 _EQ = 5  # daqp's sense flag of an equality row
 _BIG = 1e9
@@ -476,7 +477,7 @@ class WholeBodyController:
                + g.swing_kd * (vel_t - vel[:3]))
         R = d.xmat[body].reshape(3, 3)
         e = self._rot_error(plan.foot_quat[t, side], d.xquat[body], R)
-        ang = g.swing_kp * 0.25 * e - g.swing_kd * 0.5 * vel[3:]
+        ang = g.swing_kp * ORI_GAIN * e - g.swing_kd * math.sqrt(ORI_GAIN) * vel[3:]
         return np.concatenate([lin, ang])
 
 
