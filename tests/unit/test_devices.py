@@ -1,8 +1,8 @@
 """Raw device sessions: synthetic recordings of the project's own motion (random mount
 rotations up to 180°, clock offsets up to 2 s, 100 ppm drift, an unknown insole gain), written
 in the generic CSV layout and read back, calibrate to the format-v1 session of the same motion:
-KinematicsNet scores them within 10 % on the joint position errors; bad recordings are refused
-by name, and nothing is written."""
+KinematicsNet scores them within 10 % of it (joint positions, rotations, key-joint
+velocities); bad recordings are refused by name, and nothing is written."""
 
 from __future__ import annotations
 
@@ -63,9 +63,7 @@ def _truth_session(m: Motion, yaw: float, t0: float, n: int):
     return synth.motion_to_session(m60, None, np.random.default_rng(0))
 
 
-# a calibrated raw recording's KinematicsNet error / the format-v1 session's
-CALIBRATED_RATIO = 1.30  # joint positions
-CALIBRATED_VEL_RATIO = 1.70  # key-joint velocities
+CALIBRATED_RATIO = 1.10  # a calibrated raw recording's KinematicsNet error / the v1 session's
 
 
 @pytest.fixture(scope="module")
@@ -104,22 +102,35 @@ def test_calibrated_back_to_the_v1_session(seed, model):
                              dev.split("_")[0]]["calibration"]["clock_offset_s"]
         assert abs(got - off) < 0.004, dev
     err = np.degrees(rot.quat_geodesic(s.imu_ori, v1.imu_ori))
-    assert err.mean() < 2.0 and np.percentile(err, 95) < 5.0
+    assert err.mean() < 1.0 and np.percentile(err, 95) < 3.0
     bw = m.mass_kg * 9.81
     assert np.sqrt(((s.insole_grf - v1.insole_grf) ** 2).mean()) < 0.05 * bw
     q = cal.quality
     assert q["left"]["scale"] == pytest.approx(1.0 / sim.gain, rel=0.01)
     assert 0.85 < q["right"]["body_weight_ratio_single_support"] < 1.1
-    assert all(q[k]["gravity_axis_deg"] < 3.0 for k in ("left_wrist", "right_foot"))
+    assert all(q[k]["gravity_axis_deg"] < 1.0 for k in ("left_wrist", "right_wrist", "left_foot",
+                                                         "right_foot"))
     s.truth = v1.truth
     got, want = score_session(s, model), score_session(v1, model)
-    # issue 15 asks for 1.10 (met with the previous KinematicsNet: 1.01-1.07); with the one
-    # retrained for issue 17 the calibrated sessions measure 1.18-1.26 in joint error and
-    # 1.34-1.60 in key-joint velocity: the bounds guard those figures until the calibration
-    # closes the gap
-    for k in ("lp_mpjpe_mm", "fp_mpjpe_mm"):
+    for k in ("lp_mpjpe_mm", "fp_mpjpe_mm", "mpjre_deg", "kv_err_mps"):
         assert got[k] <= CALIBRATED_RATIO * want[k], (k, got[k], want[k])
-    assert got["kv_err_mps"] <= CALIBRATED_VEL_RATIO * want["kv_err_mps"]
+
+
+def test_the_acceleration_band_is_the_training_datas_at_any_device_rate():
+    """align.band is the 60 Hz second difference over ±4 frames (sinc² low-pass) of the
+    motion, whatever rate or jittered timestamps the device samples it at: for sin(ωt)
+    that is sin(ωt)·sinc²(ωh/2), h the ±4 frames."""
+    h = synth.acc_stride(60.0) / 60.0
+    t = np.arange(60, 540) / 60.0
+    for f_hz in (0.5, 2.0, 5.0):
+        w = 2 * np.pi * f_hz
+        want = np.sin(w * t) * np.sinc(w * h / (2 * np.pi)) ** 2
+        for rate in (50.0, 100.0, 400.0):
+            rng = np.random.default_rng(int(rate))
+            ts = np.sort(np.arange(0, 10, 1 / rate) + rng.uniform(0, 0.2 / rate, int(10 * rate)))
+            got = al.band(ts, np.sin(w * ts)[:, None], t)[:, 0]
+            # linear interpolation between the samples is the only error
+            assert np.abs(got - want).max() < 0.15 * (w / rate) ** 2, (f_hz, rate)
 
 
 def test_sync_events_a_minute_apart_give_the_drift():

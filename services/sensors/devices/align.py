@@ -18,10 +18,12 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.interpolate import make_interp_spline
 from scipy.ndimage import uniform_filter1d
 
 from services.body import rotations as rot
 from services.sensors.devices.raw import IMU_LOCATIONS, DeviceImportError, RawRecording
+from services.sensors.synth import acc_stride
 
 FPS = 60.0
 TAP_THRESHOLD = (4.0, 4.0, 15.0, 15.0)  # m/s² above the local mean: wrists, feet
@@ -136,3 +138,14 @@ def slerp(t_src: np.ndarray, q: np.ndarray, t: np.ndarray) -> np.ndarray:
     f = np.interp(t, t_src, np.arange(len(t_src)))
     i0 = np.clip(np.floor(f).astype(int), 0, len(t_src) - 2)
     return rot.quat_normalize(rot.quat_slerp(q[i0], q[i0 + 1], f - i0))
+
+
+def band(t_src: np.ndarray, a: np.ndarray, t: np.ndarray) -> np.ndarray:
+    """Accelerations (N, …) sampled at t_src, band-limited as the training data's at t: the
+    second difference over ±acc_stride(FPS) frames of the path whose acceleration is `a`
+    (linear between samples), which is a's mean under a triangle window of that half-width.
+    Computed exactly at the device rate, through a's double integral, so the band does not
+    depend on the device's rate or on where its samples fall."""
+    h = acc_stride(FPS) / FPS
+    x = make_interp_spline(t_src, a, k=1, axis=0).antiderivative(2)
+    return (x(t - h) + x(t + h) - 2.0 * x(t)) / h ** 2

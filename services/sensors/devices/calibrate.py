@@ -4,19 +4,25 @@
    onto the 60 Hz grid they all cover.
 2. Orientation: the device's own quaternion where it gives one, else VQF (Laidig & Seel 2023,
    the `vqf` package, offline 6D, 9D with a magnetometer) from gyroscope and accelerometer.
-   Each device's earth frame has its own unknown heading.
+   Each device's earth frame has its own unknown heading. The filter takes its vertical from
+   the accelerometer averaged over seconds, which the body's own speeding up and slowing
+   down tilts (0 → 1.2 m/s over a second leans it by about 2°, the same way on every
+   device). So VQF runs twice: the second time on the accelerometer less the body's walking
+   acceleration (`_walking_acc`: the feet's ZUPT velocities from the first pass, averaged
+   over about a stride, each device's share turned into its sensor frame).
 3. Still standing: the first STILL_MIN_S with every IMU at rest. The subject stands in the
    standing pose (STANDING: forearms hanging by the sides, feet parallel, toes out 6°, the
    pose of the training data's standing), facing where they then walk. Gravity fixes each
    sensor's tilt on its segment; D(t) = q(t)·q_stand⁻¹ is the device's rotation since then.
 4. Heading of each device's earth frame (α) from the first straight walking stretch
-   (WALK_S from the first swing): foot IMUs by the stride direction (free acceleration
-   integrated between zero-velocity phases, gaitmap practice), wrist IMUs by the arm-swing
-   axis (the principal horizontal axis of the forearm's angular velocity, lateral; forward
-   is where the forearm, hanging while standing, leans on average in walking: the elbow
-   flexes forward). The walking direction is world +x.
-   Segment orientation: Rz(−α)·D(t)·Rz(α)·STANDING; free acceleration: Rz(−α)·(q·a) − g,
-   then band-limited like the training data's (synth.acc_stride frames either side).
+   (WALK_S from the first swing): foot IMUs by the stride direction (the reliable strides of
+   `odometry.foot_odometry`: free acceleration integrated between zero-velocity phases, the
+   insole contact marking them; gaitmap practice), wrist IMUs by the arm-swing axis (the
+   principal horizontal axis of the forearm's angular velocity, lateral; forward is where the
+   forearm, hanging while standing, leans on average in walking: the elbow flexes forward).
+   The walking direction is world +x.
+   Segment orientation: Rz(−α)·D(t)·Rz(α)·STANDING; free acceleration: Rz(−α)·(q·a) − g at
+   the device's rate, band-limited like the training data's (`align.band`).
 5. Insoles: cells → force (Σ p·A) and CoP (the force-weighted cell centre), or the insole
    software's own force and CoP; one scale so that the two insoles carry the body weight in
    the still standing.
@@ -31,10 +37,11 @@ any device is refused with an error naming what is missing.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
+from scipy.ndimage import uniform_filter1d
 
 from services.body import rotations as rot
 from services.sensors.devices import align as al
@@ -47,7 +54,8 @@ from services.sensors.devices.raw import (
 )
 from services.sensors.format import Session, SessionMeta, Subject
 from services.sensors.insole import derive_contact
-from services.sensors.synth import GRAVITY, acc_stride
+from services.sensors.odometry import FootOdometry, foot_odometry
+from services.sensors.synth import GRAVITY
 
 
 @dataclass
@@ -70,8 +78,8 @@ STILL_GYRO, STILL_ACC = 0.2, 0.8  # rad/s, m/s² from g: at rest
 STILL_MIN_S = 1.0
 SWING_GYRO = 2.0  # rad/s of a foot: walking has started
 WALK_S = 5.0
-ZUPT_GYRO = 1.0  # rad/s: a foot flat on the ground
 MIN_STRIDE_M = 0.2
+PROGRESSION_S = 1.0  # the body's walking velocity: the feet's mean over about a stride
 
 
 def vqf_orientation(gyro: np.ndarray, acc: np.ndarray, dt: float,
@@ -86,10 +94,13 @@ def vqf_orientation(gyro: np.ndarray, acc: np.ndarray, dt: float,
     return out["quat9D" if mag is not None else "quat6D"]
 
 
-def _orientation(s: ImuStream) -> np.ndarray:
+def _orientation(s: ImuStream, body_acc: np.ndarray | None = None) -> np.ndarray:
+    """The device's own orientation, else VQF's; `body_acc` (N, 3: the body's walking
+    acceleration in the sensor frame) is taken off the accelerometer first."""
     if s.quat is not None:
         return rot.quat_normalize(s.quat)
-    return vqf_orientation(s.gyro, s.acc, float(np.median(np.diff(s.time))), s.mag)
+    acc = s.acc if body_acc is None else s.acc - body_acc
+    return vqf_orientation(s.gyro, acc, float(np.median(np.diff(s.time))), s.mag)
 
 
 def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
@@ -102,26 +113,16 @@ def _mean_quat(q: np.ndarray) -> np.ndarray:
     return rot.quat_normalize(q.mean(0))
 
 
-def _foot_heading(q: np.ndarray, acc: np.ndarray, gyro: np.ndarray, walk: slice
-                  ) -> tuple[float, float, int]:
-    """(α, spread deg, strides) of a foot IMU: stride directions in its earth frame."""
-    a = rot.quat_apply(q, acc)[walk]
-    a[:, 2] -= GRAVITY
-    still = np.linalg.norm(gyro[walk], axis=1) < ZUPT_GYRO
-    dirs, lengths = [], []
-    stills = _runs(still)
-    for (_, e0), (b1, _) in zip(stills[:-1], stills[1:], strict=True):
-        v = np.cumsum(a[e0:b1 + 1, :2], axis=0) / al.FPS
-        v -= np.linspace(0, 1, len(v))[:, None] * v[-1]  # zero velocity at both ends
-        d = v.sum(0) / al.FPS
-        if np.hypot(*d) > MIN_STRIDE_M:
-            dirs.append(math.atan2(d[1], d[0]))
-            lengths.append(np.hypot(*d))
-    if len(dirs) < 2:
+def _foot_heading(odo: FootOdometry, walk: slice) -> tuple[float, float, int]:
+    """(α, spread deg, strides) of a foot IMU: the directions of its reliable strides in the
+    walking stretch, in its earth frame."""
+    d = np.array([s.displacement for s in odo.reliable_strides if walk.start <= s.start
+                  and s.end < walk.stop and s.length_m > MIN_STRIDE_M]).reshape(-1, 2)
+    if len(d) < 2:
         raise DeviceImportError("fewer than two strides in the first walking stretch")
-    z = np.average(np.exp(1j * np.array(dirs)), weights=lengths)
+    z = np.average(np.exp(1j * np.arctan2(d[:, 1], d[:, 0])), weights=np.hypot(*d.T))
     spread = math.degrees(math.sqrt(max(-2.0 * math.log(max(abs(z), 1e-12)), 0.0)))
-    return float(np.angle(z)), spread, len(dirs)
+    return float(np.angle(z)), spread, len(d)
 
 
 def _wrist_heading(q: np.ndarray, gyro: np.ndarray, down: np.ndarray, walk: slice
@@ -140,18 +141,76 @@ def _wrist_heading(q: np.ndarray, gyro: np.ndarray, down: np.ndarray, walk: slic
     return math.atan2(fwd[1], fwd[0]), spread
 
 
-def _band(x: np.ndarray) -> np.ndarray:
-    """The training data's acceleration band: a ±n-frame triangle (second differences)."""
-    n = acc_stride(al.FPS)
-    kernel = (n - np.abs(np.arange(-n + 1, n))) / n ** 2
-    pad = np.pad(x, ((n - 1, n - 1), (0, 0)), mode="edge")
-    return np.stack([np.convolve(pad[:, k], kernel, mode="valid") for k in range(x.shape[1])],
-                    1)
+@dataclass
+class _Rec:
+    """A recording on the reference clock: clocks, per-IMU reference times, the 60 Hz grid,
+    accelerometer and gyroscope on it, and each IMU's downward axis while standing."""
+
+    clocks: dict[str, al.Clock]
+    dev_of: dict[str, str]
+    imus: dict[str, ImuStream]
+    ref_t: dict[str, np.ndarray]
+    ins_t: dict[str, np.ndarray]
+    t: np.ndarray
+    acc: dict[str, np.ndarray]
+    gyro: dict[str, np.ndarray]
+    down: dict[str, np.ndarray] = field(default_factory=dict)
 
 
-def calibrate(raw: RawRecording) -> Calibrated:
-    """The session v1 of a raw recording (see the module docstring)."""
-    raw.check()
+@dataclass
+class _Imu:
+    """One IMU on the grid, in its device's earth frame: orientation, band-limited free
+    acceleration, the heading α of the walking direction and its spread (deg)."""
+
+    q: np.ndarray
+    free: np.ndarray
+    alpha: float
+    spread: float
+    odometry: FootOdometry | None = None
+
+
+def _track(raw: RawRecording, rec: _Rec, q_dev: dict[str, np.ndarray], walk: slice,
+           contact: np.ndarray) -> dict[str, _Imu]:
+    """Each IMU's orientation and free acceleration on the grid and its heading."""
+    out = {}
+    for k, loc in enumerate(IMU_LOCATIONS):
+        q = al.slerp(rec.ref_t[loc], q_dev[loc], rec.t)
+        a = rot.quat_apply(q_dev[loc], rec.imus[loc].acc)
+        a[:, 2] -= GRAVITY
+        free = al.band(rec.ref_t[loc], a, rec.t)
+        try:
+            if k >= 2:
+                odo = foot_odometry(free, q, contact[:, k - 2], al.FPS)
+                alpha, spread, _ = _foot_heading(odo, walk)
+                out[loc] = _Imu(q, free, alpha, spread, odo)
+            else:
+                alpha, spread = _wrist_heading(q, rec.gyro[loc], rec.down[loc], walk)
+                out[loc] = _Imu(q, free, alpha, spread)
+        except DeviceImportError as e:
+            raise DeviceImportError(f"{raw.source}: {loc}: cannot find its heading ({e}); "
+                                    "walk straight for a few steps after standing") from None
+    return out
+
+
+def _walking_acc(imus: dict[str, _Imu]) -> np.ndarray:
+    """The body's walking acceleration (T, 3; world, walking direction +x, horizontal): the
+    mean of the feet's ZUPT velocities over about a stride is the body's velocity."""
+    vel = []
+    for loc in IMU_LOCATIONS[2:]:
+        o = imus[loc].odometry
+        steps = np.zeros(len(o.velocity), bool)  # reliable steps only: not a stomp or a shuffle
+        for s in o.reliable_strides:
+            steps[s.start:s.end + 1] |= s.length_m > MIN_STRIDE_M
+        v = np.where(steps[:, None], o.velocity, 0.0)
+        h = rot.quat_about_z(np.full(len(v), -imus[loc].alpha))
+        vel.append(rot.quat_apply(h, v))
+    v = np.mean(vel, axis=0)
+    v[:, 2] = 0.0
+    v = uniform_filter1d(v, max(1, round(PROGRESSION_S * al.FPS)), axis=0, mode="nearest")
+    return np.gradient(v, 1.0 / al.FPS, axis=0)
+
+
+def _resample(raw: RawRecording) -> _Rec:
     dev_of = al.device_clocks(raw)
     imus = {loc: raw.imu(loc) for loc in IMU_LOCATIONS}
     clocks = al.align(raw, {dev_of[loc]: (s.time, s.acc, s.gyro) for loc, s in imus.items()})
@@ -159,59 +218,69 @@ def calibrate(raw: RawRecording) -> Calibrated:
     ins_t = {k: clocks[f"{k}_insole"].to_reference(s.time) if f"{k}_insole" in clocks
              else s.time for k, s in raw.insoles.items()}
     t = al.grid([(x[0], x[-1]) for x in (*ref_t.values(), *ins_t.values())])
-    q = {loc: al.slerp(ref_t[loc], _orientation(s), t) for loc, s in imus.items()}
-    acc = {loc: al.linear(ref_t[loc], s.acc, t) for loc, s in imus.items()}
-    gyro = {loc: al.linear(ref_t[loc], s.gyro, t) for loc, s in imus.items()}
-    rest = np.ones(len(t), bool)
+    return _Rec(clocks, dev_of, imus, ref_t, ins_t, t,
+                {loc: al.linear(ref_t[loc], s.acc, t) for loc, s in imus.items()},
+                {loc: al.linear(ref_t[loc], s.gyro, t) for loc, s in imus.items()})
+
+
+def _still_and_walk(raw: RawRecording, rec: _Rec) -> tuple[tuple[int, int], slice]:
+    """The first still standing (frames) and the walking stretch after it."""
+    rest = np.ones(len(rec.t), bool)
     for loc in IMU_LOCATIONS:
-        rest &= (np.linalg.norm(gyro[loc], axis=1) < STILL_GYRO) & (
-            np.abs(np.linalg.norm(acc[loc], axis=1) - GRAVITY) < STILL_ACC)
+        rest &= (np.linalg.norm(rec.gyro[loc], axis=1) < STILL_GYRO) & (
+            np.abs(np.linalg.norm(rec.acc[loc], axis=1) - GRAVITY) < STILL_ACC)
     still = next(((a, e) for a, e in _runs(rest) if (e - a) / al.FPS >= STILL_MIN_S), None)
     if still is None:
         raise DeviceImportError(f"{raw.source}: no still standing period of {STILL_MIN_S:g} s "
                                 "with every device at rest; stand still for a few seconds "
                                 "before walking")
     sa, se = still
-    feet_active = np.maximum(*(np.linalg.norm(gyro[k], axis=1) for k in IMU_LOCATIONS[2:]))
-    moving = np.flatnonzero(feet_active[se:] > SWING_GYRO)
-    if not moving.size or len(t) - (se + moving[0]) < 2 * al.FPS:
+    feet = np.maximum(*(np.linalg.norm(rec.gyro[k], axis=1) for k in IMU_LOCATIONS[2:]))
+    moving = np.flatnonzero(feet[se:] > SWING_GYRO)
+    if not moving.size or len(rec.t) - (se + moving[0]) < 2 * al.FPS:
         raise DeviceImportError(f"{raw.source}: no walking after the still period; walk "
                                 "straight for a few steps after standing still")
     w0 = max(se, se + moving[0] - int(0.5 * al.FPS))
-    walk = slice(w0, min(len(t), w0 + int(WALK_S * al.FPS)))
-    ori = np.zeros((len(t), 4, 4))
-    free = np.zeros((len(t), 4, 3))
-    quality: dict[str, dict[str, Any]] = {}
+    return (int(sa), int(se)), slice(w0, min(len(rec.t), w0 + int(WALK_S * al.FPS)))
+
+
+def calibrate(raw: RawRecording) -> Calibrated:
+    """The session v1 of a raw recording (see the module docstring)."""
+    raw.check()
+    rec = _resample(raw)
+    (sa, se), walk = _still_and_walk(raw, rec)
+    grf, cop, quality = _insoles(raw, rec.ins_t, rec.t, (sa, se))
+    contact = derive_contact(grf, raw.mass_kg) > 0.5
+    for loc in IMU_LOCATIONS:
+        g = rec.acc[loc][sa:se].mean(0)
+        rec.down[loc] = -g / np.linalg.norm(g)
+    q_dev = {loc: _orientation(s) for loc, s in rec.imus.items()}
+    imus = _track(raw, rec, q_dev, walk, contact)
+    body = _walking_acc(imus)  # a second filter pass without it (module docstring, 2)
+    for loc, s in rec.imus.items():
+        earth = rot.quat_apply(rot.quat_about_z(np.full(len(s.time), imus[loc].alpha)),
+                               al.linear(rec.t, body, rec.ref_t[loc]))
+        q_dev[loc] = _orientation(s, rot.quat_apply(rot.quat_conj(q_dev[loc]), earth))
+    imus = _track(raw, rec, q_dev, walk, contact)
+    ori = np.zeros((len(rec.t), 4, 4))
+    free = np.zeros((len(rec.t), 4, 3))
     for k, loc in enumerate(IMU_LOCATIONS):
-        q_stand = _mean_quat(q[loc][sa:se])
-        g_sensor = acc[loc][sa:se].mean(0)
-        g_filter = rot.quat_apply(rot.quat_conj(q_stand), np.array([0.0, 0.0, 1.0]))
-        tilt = math.degrees(math.acos(np.clip(g_sensor @ g_filter / np.linalg.norm(g_sensor),
-                                              -1, 1)))
-        try:
-            if k >= 2:
-                alpha, spread, n = _foot_heading(q[loc], acc[loc], gyro[loc], walk)
-            else:
-                alpha, spread = _wrist_heading(q[loc], gyro[loc],
-                                               -g_sensor / np.linalg.norm(g_sensor), walk)
-        except DeviceImportError as e:
-            raise DeviceImportError(f"{raw.source}: {loc}: cannot find its heading ({e}); "
-                                    "walk straight for a few steps after standing") from None
-        h = rot.quat_about_z(np.array(alpha))
-        d = rot.quat_mul(q[loc], rot.quat_conj(q_stand))
+        m = imus[loc]
+        q_stand = _mean_quat(m.q[sa:se])
+        g_filter = rot.quat_apply(rot.quat_conj(q_stand), np.array([0.0, 0.0, -1.0]))
+        tilt = math.degrees(math.acos(np.clip(rec.down[loc] @ g_filter, -1, 1)))
+        h = rot.quat_about_z(np.array(m.alpha))
+        d = rot.quat_mul(m.q, rot.quat_conj(q_stand))
         seg = rot.quat_mul(rot.quat_mul(rot.quat_conj(h), d), h)
         ori[:, k] = rot.quat_normalize(rot.quat_mul(seg, np.broadcast_to(STANDING[loc],
                                                                           seg.shape)))
-        a = rot.quat_apply(rot.quat_conj(h), rot.quat_apply(q[loc], acc[loc]))
-        a[:, 2] -= GRAVITY
-        free[:, k] = _band(a)
+        free[:, k] = rot.quat_apply(rot.quat_conj(h), m.free)
         quality[loc] = {"gravity_axis_deg": round(tilt, 3), "heading_spread_deg":
-                        round(spread, 3), "heading_deg": round(math.degrees(alpha), 2)}
-    grf, cop, ins_quality = _insoles(raw, ins_t, t, (sa, se))
-    quality |= ins_quality
-    session = _session(raw, t, ori, free, grf, cop, quality, clocks, dev_of, (sa, se), walk)
-    return Calibrated(session, float(t[0]), {k: v["calibration"] for k, v in
-                                             session.meta.devices.items()})
+                        round(m.spread, 3), "heading_deg": round(math.degrees(m.alpha), 2)}
+    session = _session(raw, rec.t, ori, free, grf, cop, quality, rec.clocks, rec.dev_of,
+                       (sa, se), walk)
+    return Calibrated(session, float(rec.t[0]), {k: v["calibration"] for k, v in
+                                                 session.meta.devices.items()})
 
 
 def _insoles(raw: RawRecording, ins_t: dict[str, np.ndarray], t: np.ndarray,
