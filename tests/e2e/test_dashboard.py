@@ -381,3 +381,39 @@ def test_the_preview_video_plays(page, run_page) -> None:
     state = video.evaluate("v => [v.readyState, v.videoWidth, v.videoHeight, v.error]")
     assert state[0] >= 3 and state[1] == 640 and state[2] == 360 and state[3] is None, state
     _shot(page, "11-video")
+
+
+def test_a_raw_device_recording_shows_its_calibration_quality(page, tmp_path) -> None:
+    """A raw recording's .zip through the form: the run page shows the calibration residuals
+    per device, and the insole whose gain is off is flagged at its row and at the top."""
+    import zipfile
+
+    from services.motion.activities import Stand, Walk
+    from services.motion.gait_params import GaitParams, Subject
+    from services.motion.procedural import generate
+    from services.sensors.devices import write_generic
+    from services.sensors.devices.simulate import simulate
+
+    m = generate([Stand(3.0), Walk(10, GaitParams(speed=1.2)), Stand(1.0)],
+                 Subject(1.7, 68.0), 240.0)
+    sim = simulate(m, np.random.default_rng(3))
+    sim.raw.insoles["right"].pressure *= 3.0  # one insole reads three times too high
+    folder = write_generic(sim.raw, tmp_path / "raw-walk", sim.rates)
+    archive = tmp_path / "raw-walk.zip"
+    with zipfile.ZipFile(archive, "w", zipfile.ZIP_DEFLATED) as z:
+        for f in folder.iterdir():
+            z.write(f, f.name)
+    page.goto("/upload")
+    page.get_by_label(re.compile("^Session file")).set_input_files(str(archive))
+    page.get_by_role("button", name="Upload and process").click()
+    page.wait_for_url(re.compile(r"/runs/\d+$"))
+    card = page.get_by_test_id("calibration-quality")
+    card.wait_for()
+    assert card.get_by_role("row").count() == 7  # the header and six devices
+    wrist = card.locator("tr[data-device=left_wrist]")
+    assert wrist.locator(".chip").inner_text() == "ok"
+    right = card.locator("tr[data-device=right]")
+    assert "body weights in single support" in right.inner_text()
+    assert "flags 2 devices" in page.get_by_test_id("calibration-notice").inner_text()
+    card.scroll_into_view_if_needed()
+    _shot(page, "12-calibration-quality", full_page=True)

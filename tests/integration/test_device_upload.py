@@ -1,5 +1,6 @@
 """The upload API takes a raw device recording (.zip of the generic layout) and stores its
-calibrated session; an uncalibratable one is a 422 naming the reason."""
+calibrated session with its calibration quality; an uncalibratable one is a 422 naming the
+reason, and leaves no session behind."""
 
 from __future__ import annotations
 
@@ -37,9 +38,17 @@ def test_raw_recording_upload(stack: Stack, tmp_path: Path) -> None:
         assert code == 201, body
         assert body["session"]["format"] == "npz"
         assert body["session"]["duration_s"] > 8.0
+        # the calibration quality is stored with the session and read back with it
+        stored = c.get(f"/sessions/{body['session']['id']}")["meta"]["devices"]
+        assert stored == body["session"]["meta"]["devices"]
+        assert 0 <= stored["left_wrist"]["calibration"]["gravity_axis_deg"] < 2.0
+        assert stored["right_foot"]["calibration"]["heading_spread_deg"] < 10.0
+        assert 0.8 < stored["left"]["calibration"]["body_weight_ratio_single_support"] < 1.2
+        total = c.get("/sessions")["total"]
         bad = _zip(tmp_path, walk=False)
         r = c.http.post("/api/v1/sessions", files={"file": (bad.name, bad.read_bytes())})
         assert r.status_code == 422
         problem = r.json()["problems"][0]
         assert problem["field"] == "file"
         assert "no walking after the still period" in problem["problem"]
+        assert c.get("/sessions")["total"] == total  # nothing stored half-done

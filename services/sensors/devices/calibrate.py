@@ -29,7 +29,8 @@
 Quality (`meta.devices[...]["calibration"]`): per IMU the gravity-axis angle (accelerometer
 vs the filter's vertical while standing) and the heading spread (stride-to-stride directions
 for feet, the arm-swing axis's minor / major spread for wrists), per insole the body-weight
-ratio in single support and its quiet-stance share, per device the clock offset and drift.
+ratio in single support and its quiet-stance share, per device the clock offset and drift,
+and `warnings` where a residual is past `quality.LIMITS`.
 A recording without a still period, a walking stretch, a sync event (independent clocks) or
 any device is refused with an error naming what is missing.
 """
@@ -45,6 +46,7 @@ from scipy.ndimage import uniform_filter1d
 
 from services.body import rotations as rot
 from services.sensors.devices import align as al
+from services.sensors.devices.quality import warnings as quality_warnings
 from services.sensors.devices.raw import (
     IMU_LOCATIONS,
     INSOLE_LOCATIONS,
@@ -329,9 +331,11 @@ def _session(raw: RawRecording, t: np.ndarray, ori: np.ndarray, free: np.ndarray
         clock = clocks.get(dev, al.Clock())
         desc = raw.devices.get(loc if loc in IMU_LOCATIONS else f"{loc}_insole", {})
         q = quality.get(loc if loc in IMU_LOCATIONS else f"{loc}_insole", {})
-        devices[loc] = {**desc, "calibration": {
-            **q, "clock_offset_s": round(clock.offset_s, 6),
-            "clock_drift_ppm": round(1e6 * clock.drift, 2), "clock_method": clock.method}}
+        cal = {**q, "clock_offset_s": round(clock.offset_s, 6),
+               "clock_drift_ppm": round(1e6 * clock.drift, 2), "clock_method": clock.method}
+        if found := quality_warnings(cal):
+            cal["warnings"] = found
+        devices[loc] = {**desc, "calibration": cal}
     notes = (f"calibrated from raw devices ({raw.source}): still standing "
              f"{still[0] / al.FPS:.2f}–{still[1] / al.FPS:.2f} s, heading from "
              f"{walk.start / al.FPS:.2f}–{walk.stop / al.FPS:.2f} s; session time 0 = "

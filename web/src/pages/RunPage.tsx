@@ -7,12 +7,14 @@ import type { FramesOut, MetricsOut, Run, SeriesOut, SessionRecord, Subject } fr
 import { TERMINAL } from "../api/types";
 import { useAuth } from "../auth";
 import { SIDE_COLORS, TimePlot, type SeriesSpec } from "../components/Charts";
+import { CalibrationQuality } from "../components/CalibrationQuality";
 import { ErrorNote } from "../components/Layout";
 import { PlaybackBar, handlePlaybackKey, usePlaybackClock } from "../components/Playback";
 import { Downloads, MetricsTable, PREVIEW, PreviewVideo, useArtifacts } from "../components/RunParts";
 import { RunProgress, StatusChip } from "../components/Status";
 import { Viewer3D } from "../components/Viewer3D";
 import { useAsync, useLiveRun } from "../hooks";
+import { calibrationRows, flagged } from "../lib/calibration";
 import { fmtDate, fmtDuration, fmtNumber } from "../lib/format";
 import { motionFromFrames, type Motion } from "../lib/skeleton";
 import { Timeline } from "../lib/timeline";
@@ -59,6 +61,7 @@ function RunView({ runId }: { runId: number }) {
       </p>
     );
   const active = !TERMINAL.includes(run.status);
+  const toCheck = flagged(calibrationRows(session.data?.meta));
   return (
     <article className="run-page" aria-labelledby="run-title">
       <div className="page-head">
@@ -93,6 +96,12 @@ function RunView({ runId }: { runId: number }) {
           {notice}
         </p>
       )}
+      {toCheck > 0 && (
+        <p className="notice calibration-warn" data-testid="calibration-notice">
+          The calibration flags {toCheck} device{toCheck > 1 ? "s" : ""}:{" "}
+          <a href="#calibration-title">see the calibration quality</a>.
+        </p>
+      )}
       <ErrorNote error={cancelError} />
       {active && (
         <section className="card" aria-label="Progress" data-testid="run-progress">
@@ -106,6 +115,7 @@ function RunView({ runId }: { runId: number }) {
       )}
       {run.status === "cancelled" && <p className="notice">This run was cancelled.</p>}
       {run.status === "succeeded" && <Results run={run} />}
+      <CalibrationQuality session={session.data} />
     </article>
   );
 }

@@ -1,5 +1,6 @@
-// Upload a session: a file (drag and drop or the file chooser), the subject (existing or new,
-// with height and mass) and the recording's metadata; the server's problems at their fields.
+// Upload a session: a file (drag and drop or the file chooser; the server calibrates a raw
+// device recording's .zip), the subject (existing or new, with height and mass) and the
+// recording's metadata; the server's problems at their fields.
 import { useRef, useState, type DragEvent, type FormEvent } from "react";
 import { useNavigate } from "react-router";
 import { ApiError, FORM, problemsByField, type UploadProgress } from "../api/client";
@@ -64,7 +65,7 @@ export function UploadPage() {
   const submit = async (e: FormEvent) => {
     e.preventDefault();
     if (!file) {
-      fail({ file: ["choose a session file (.npz or .csv) first"] });
+      fail({ file: ["choose a session file (.npz or .csv) or a raw device recording (.zip) first"] });
       return;
     }
     setBusy(true);
@@ -129,7 +130,7 @@ export function UploadPage() {
                 {file.name} · {fmtBytes(file.size)}
               </span>
             ) : (
-              <span>Drop a .npz or .csv session file here, or press Enter to choose one</span>
+              <span>Drop a .npz or .csv session file, or a raw device recording (.zip), here, or press Enter to choose one</span>
             )}
           </label>
           <input
@@ -137,7 +138,7 @@ export function UploadPage() {
             className="visually-hidden-input"
             type="file"
             name="file"
-            accept=".npz,.csv"
+            accept=".npz,.csv,.zip"
             aria-invalid={errors.file?.length ? true : undefined}
             aria-describedby={errors.file?.length ? "file-errors" : undefined}
             onChange={(e) => {
