@@ -1,8 +1,9 @@
 """Raw wearable recordings → session v1: readers (`generic`: one CSV per device and a
-manifest; `moticon`: Moticon OpenGo text exports, listed in the manifest), the raw data model
-(`raw`), clock alignment and resampling (`align`), calibration (`calibrate`: orientation by
-VQF, sensor-to-segment from standing still, heading from walking straight, insole scale from
-body weight) and synthetic raw recordings for fixtures (`simulate`). `import_device(path,
+manifest; `moticon`: Moticon OpenGo text exports, and `movesense`: Movesense IMU logs in
+JSON, both listed in the manifest), the raw data model (`raw`), clock alignment and resampling
+(`align`), calibration (`calibrate`: orientation by VQF, sensor-to-segment from standing still,
+heading from walking straight, insole scale from body weight; `quality`: the residuals that
+need a look) and synthetic raw recordings for fixtures (`simulate`). `import_device(path,
 out)` reads, calibrates and writes a session."""
 
 from __future__ import annotations

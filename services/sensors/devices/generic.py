@@ -10,6 +10,7 @@
       - {file: left_insole.csv, type: insole, location: left, rate_hz: 100,
          cells: cells.csv, units: {time: s, pressure: kPa, acc: g, gyro: deg/s}}
       - {file: opengo.txt, format: moticon}   # both insoles from a Moticon OpenGo export
+      - {file: right_wrist.json, format: movesense, location: right_wrist}  # a Movesense log
       ...
 
 `subject.foot_length_m` (default FOOT_LENGTH_FRAC × height) scales exports that give the CoP
@@ -140,6 +141,9 @@ def read_generic(folder: str | Path) -> RawRecording:
                 rec.insoles[side] = stream
                 rec.devices[f"{side}_insole"] = {"model": f"Moticon OpenGo ({entry['file']})"}
             continue
+        if isinstance(entry, dict) and entry.get("format") == "movesense" and "file" in entry:
+            _movesense(rec, folder, entry, where)
+            continue
         if not isinstance(entry, dict) or "file" not in entry or "location" not in entry:
             raise DeviceImportError(f"{where}: needs file, type and location")
         kind, loc = entry.get("type"), entry["location"]
@@ -163,6 +167,19 @@ def read_generic(folder: str | Path) -> RawRecording:
             "model": str(entry.get("model", f"{kind} ({entry['file']})"))}
     rec.check()
     return rec
+
+
+def _movesense(rec: RawRecording, folder: Path, entry: dict[str, Any], where: str) -> None:
+    from services.sensors.devices.movesense import read_movesense
+
+    loc = entry.get("location")
+    if loc not in IMU_LOCATIONS:
+        raise DeviceImportError(f"{where}: a Movesense sensor needs a location, one of "
+                                + ", ".join(IMU_LOCATIONS))
+    stream = read_movesense(folder / entry["file"])
+    _check_rate(stream.time, entry, str(folder / entry["file"]))
+    rec.imus[loc] = stream
+    rec.devices[loc] = {"model": str(entry.get("model", f"Movesense ({entry['file']})"))}
 
 
 def _insole(folder: Path, entry: dict[str, Any], cols: dict[str, np.ndarray],
