@@ -58,6 +58,13 @@ class Footholds:
         self.shift = np.zeros(2)  # of the CoM and root targets, smoothed
         self._shift_target = np.zeros(2)
 
+    def start_at(self, shift: np.ndarray) -> None:
+        """After a reset: the whole body is `shift` (2,) off the plan; so is each foot."""
+        self.shift = np.array(shift, dtype=np.float64)
+        self._shift_target = self.shift.copy()
+        self.offset[:] = self.shift
+        self._lift[:] = self.shift
+
     def prepare(self, plan: ContactPlan) -> None:
         self._plan = plan
         self._pins = next_pins(plan)

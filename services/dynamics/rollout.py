@@ -288,7 +288,7 @@ def rollout(ref: Reference, net: DynamicsNet, cfg: RecoveryConfig | None = None,
             q[hum.QPOS_ROOT_QUAT] = [np.sqrt(0.5), 0.0, np.sqrt(0.5), 0.0]
             state = env.reset(None, qpos=q, qvel=np.zeros(hum.NV))
             if net.control.wbc:
-                wbc.reset()
+                wbc.reset(plan, t)
         rec.simulated(t, state)
         recent = [*recent[1:], {k: np.array(v) for k, v in state.amp_inputs().items()}]
         if settle_until > t:  # after a reset, until a foot touches down: still recovering
@@ -311,7 +311,7 @@ def rollout(ref: Reference, net: DynamicsNet, cfg: RecoveryConfig | None = None,
             qvel[hum.QVEL_ROOT_LIN] -= foot
         state = env.reset(None, qpos=qpos, qvel=qvel, on_floor=True)
         if net.control.wbc:
-            wbc.reset()
+            wbc.reset(plan, t)
         settle_until = t + 1 + settle
         recent = [{k: np.array(v) for k, v in state.amp_inputs().items()}] * WINDOW
     out = {k: v.astype(np.float32) for k, v in rec.finish().items()}

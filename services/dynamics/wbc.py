@@ -58,7 +58,7 @@ FRICTION = 0.7  # pyramid coefficient, under the floor's 1.0 (the pyramid is ins
 MIN_CORNER_FORCE_N = 5.0
 SOLE_INSET = 0.10
 LIMIT_MARGIN = 0.03  # rad kept from every joint limit
-FLAT_COS = math.cos(math.radians(5.0))  # a stance foot tilted less than this is flat
+FLAT_COS = math.cos(math.radians(8.0))  # a stance foot tilted less than 8° is flat
 # a flat stance foot is down on its whole sole when both boxes reach within this of the floor
 # (the soft contacts leave a box that carries little load a millimetre or two above it)
 SOLE_GAP_M = 0.005
@@ -314,10 +314,18 @@ class WholeBodyController:
         hi[self.hinge_v] = np.maximum(0.0, k * (self.q_hi - q - v * dt))
         return lo, hi
 
-    def reset(self) -> None:
-        """Forget the feet's contact history (after the humanoid is put somewhere new)."""
+    def reset(self, plan: ContactPlan | None = None, t: int = 0) -> None:
+        """Forget the feet's contact history (after the humanoid is put somewhere new); with
+        the plan and the frame it was put at, its horizontal offset from the plan's balanced
+        root becomes the targets' shift, so the first steps after a reset do not pull it back
+        across the floor."""
         self._supported = set()
         self.footholds.reset()
+        if plan is not None:
+            if self._plan is not plan:
+                self.prepare(plan)
+            root = plan.root_pos[t, :2] + self._root_shift[t, :2]
+            self.footholds.start_at(self.d.qpos[0:2] - root)
 
     def prepare(self, plan: ContactPlan) -> None:
         """The plan's centre-of-mass path (mj_comPos of each frame's pose on its root path,
