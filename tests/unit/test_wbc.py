@@ -194,3 +194,66 @@ def test_the_balanced_com_path_keeps_its_zmp_over_the_standing_foot():
     assert (before[:, 0] > hi[0] + 0.05).any()  # the estimate's path is out of reach
     assert np.all(after[:, 0] <= hi[0] + 0.02) and np.all(after[:, 0] >= lo[0] - 0.02)
     assert np.allclose(out[:, 2], com[:, 2])
+
+
+def test_targets_move_with_the_real_footholds_and_landings_return_to_the_plan():
+    from services.dynamics.footholds import RETURN_GAIN, Footholds, next_pins
+
+    ref = _walk_reference()
+    plan = build_plan(ref)
+    pins = next_pins(plan)
+    side = 0
+    t = int(np.flatnonzero(plan.stance[:, side] & ~plan.stance[:, 1 - side])[0])
+    assert np.array_equal(pins[t, side], plan.foot_pos[t, side, :2])
+    fh = Footholds(1.0 / 60.0)
+    off = np.array([0.04, -0.03])
+    fh.settled(plan, t, side, plan.foot_pos[t, side, :2] + off)
+    assert np.allclose(fh.offset[side], off)
+    for _ in range(60):  # single support on that foot: the CoM/root shift becomes its offset
+        fh.update(plan, t, [side], np.zeros(3))
+    assert np.allclose(fh.shift, off, atol=1e-4)
+    # the other foot, in swing, is aimed at its landing with the offset less RETURN_GAIN
+    swing = np.flatnonzero(plan.swing_phase[:, 1 - side] > 0.99)
+    if swing.size:
+        got = fh.swing_offset(plan, int(swing[0]), 1 - side)
+        assert np.allclose(got, (1.0 - RETURN_GAIN) * off, atol=2e-3)
+
+
+def test_a_reset_shifts_the_targets_onto_where_the_humanoid_was_put():
+    ref, plan, env, ctrl = _standing(0.5)
+    ctrl.prepare(plan)
+    q = env.data.qpos.copy()
+    q[0:2] += [0.20, -0.10]
+    env.reset(None, qpos=q, qvel=np.zeros(hum.NV))
+    ctrl.reset(plan, 10)
+    assert np.allclose(ctrl.footholds.shift, [0.20, -0.10], atol=0.02)
+    for t in range(10, 30):  # it stands where it was put, not dragged back to the plan
+        env.step_wbc(lambda t=t: ctrl.command(plan, t))
+    assert np.abs(env.data.qpos[0:2] - q[0:2]).max() < 0.03
+    assert env.sim_state().root_height > 0.9
+
+
+def test_a_foot_planned_in_stance_but_off_the_floor_is_driven_down():
+    """A swing foot at its target height: planned in stance it is still accelerated down
+    (towards the contact), planned in swing it is not."""
+    import dataclasses
+
+    from services.dynamics.wbc_config import ZERO_RESIDUAL
+
+    ref, plan, env, ctrl = _standing(0.5)
+    ctrl.prepare(plan)
+    d, side, t = env.data, 0, 5
+    target = d.xpos[ctrl.feet[side]].copy()
+    foot_pos = plan.foot_pos.copy()
+    foot_pos[t, side] = target
+    zero = np.zeros((plan.num_frames, 2, 3))
+    at_target = dataclasses.replace(plan, foot_pos=foot_pos, foot_vel=zero, foot_acc=zero)
+    ctrl.prepare(at_target)
+    down = ctrl._swing_acc(at_target, t, side, ZERO_RESIDUAL, np.zeros(6))
+    stance = at_target.stance.copy()
+    stance[t, side] = False
+    in_swing = dataclasses.replace(at_target, stance=stance)
+    ctrl.prepare(in_swing)
+    held = ctrl._swing_acc(in_swing, t, side, ZERO_RESIDUAL, np.zeros(6))
+    assert down[2] < -5.0  # m/s², towards the floor
+    assert abs(held[2]) < 1e-6
