@@ -171,18 +171,25 @@ def train_dynamics(
                                                     "(env.ROOT_VEL_WEIGHTS)"),
     update_threads: int = typer.Option(2, help="torch threads of the PPO update (the env "
                                                "workers idle meanwhile)"),
+    base: str = typer.Option("pd", help="the base under the policy: 'pd' (PD targets + "
+                                        "balance feedforward) or 'qp' (the whole-body QP; "
+                                        "a new lineage, --velocity-lead does not apply)"),
 ) -> None:
     """Train DynamicsNet with PPO + AMP on vectorised MuJoCo environments; resumable."""
     from services.dynamics.env import BaseControl
     from services.dynamics.train import DynamicsTrainConfig, train
 
-    cfg = DynamicsTrainConfig(sequences=sequences, envs=envs, workers=workers, horizon=horizon,
-                              minutes=minutes, max_iterations=max_iterations, seed=seed,
-                              init_from=str(init_from or ""), target_kl=target_kl, lr=lr,
-                              control=BaseControl(velocity_lead=velocity_lead), odometry=odometry,
-                              fall_distance=fall_distance, min_root_height=min_root_height,
-                              anchor_xy=anchor_xy, root_vel_reward=root_vel_reward,
-                              update_threads=update_threads)
+    if base not in ("pd", "qp"):
+        typer.echo(f"error: --base {base!r} is not 'pd' or 'qp'", err=True)
+        raise typer.Exit(2)
+    settings = dict(sequences=sequences, envs=envs, workers=workers, horizon=horizon,
+                    minutes=minutes, max_iterations=max_iterations, seed=seed,
+                    init_from=str(init_from or ""), target_kl=target_kl, lr=lr,
+                    odometry=odometry, fall_distance=fall_distance,
+                    min_root_height=min_root_height, anchor_xy=anchor_xy,
+                    root_vel_reward=root_vel_reward, update_threads=update_threads)
+    cfg = (DynamicsTrainConfig.qp_base(**settings) if base == "qp" else
+           DynamicsTrainConfig(control=BaseControl(velocity_lead=velocity_lead), **settings))
     summary = train(data, out, cfg, kinematics or _weights("kinematics.pt"),
                     manifest_name=None if out.parent.resolve() != _weights("").resolve()
                     else out.stem)

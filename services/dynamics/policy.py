@@ -67,6 +67,14 @@ class ActorCritic(nn.Module):
             self.actor[-1].weight.mul_(0.01)
             self.actor[-1].bias.zero_()
 
+    @torch.no_grad()
+    def zero_mean(self) -> None:
+        """Zero the actor's output layer, so the mean action is exactly 0 for every
+        observation (the untrained policy is its base); its gradients are not zero, so it
+        still learns."""
+        self.actor[-1].weight.zero_()
+        self.actor[-1].bias.zero_()
+
     def _features(self, obs: torch.Tensor) -> torch.Tensor:
         z = self.norm(obs)
         if self.map_encoder is not None:

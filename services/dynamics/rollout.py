@@ -35,6 +35,8 @@ from services.dynamics.policy import ActorCritic
 from services.dynamics.reference import Reference
 from services.dynamics.state_difference import SimState
 from services.dynamics.wbc import WholeBodyController
+from services.dynamics.wbc_config import ACTION_DIM, ZERO_RESIDUAL, WbcResidual
+from services.dynamics.wbc_env import QP_BOUNDS, ResidualBounds, qp_start_state
 from services.motion.soles import sole_world
 
 ROOT_KEY = KEY_JOINTS.index(0)
@@ -83,15 +85,18 @@ def _floor_offsets(heights: np.ndarray, contact: np.ndarray) -> np.ndarray:
 
 
 class DynamicsNet:
-    """The trained policy and discriminator; `zero_residual` gives plain PD tracking."""
+    """The trained policy and discriminator; `zero_residual` gives the base alone. On the QP
+    base (control.wbc) the policy's action is scaled by `qp_bounds` (wbc_env)."""
 
     def __init__(self, policy: ActorCritic, disc: Discriminator, zero_residual: bool = False,
-                 name: str = "", control: BaseControl = _PLAIN) -> None:
+                 name: str = "", control: BaseControl = _PLAIN,
+                 qp_bounds: ResidualBounds = QP_BOUNDS) -> None:
         self.policy, self.disc = policy.eval(), disc.eval()
         self.zero_residual = zero_residual
         self.name = name
-        # the base the residual acts around (as trained): HumanoidEnv.base_targets
+        # the base the residual acts around (as trained): HumanoidEnv.base_targets or the QP
         self.control = control
+        self.qp_bounds = qp_bounds
         self._mlp = _NumpyActor(policy)
 
     @classmethod
@@ -118,16 +123,28 @@ class DynamicsNet:
         control = BaseControl(balance=bool(balance),
                               velocity_lead=trained.velocity_lead and not zero_residual,
                               wbc=trained.wbc or wbc)
+        bounds = QP_BOUNDS
         if control.wbc and not zero_residual:
-            raise ValueError(f"{path} has no policy for the QP base; load it with "
-                             "zero_residual=True")
-        return cls(policy, disc, zero_residual, name=path.name, control=control)
+            if not trained.wbc or c["act_dim"] != ACTION_DIM:
+                raise ValueError(f"{path} has no policy for the QP base; load it with "
+                                 "zero_residual=True")
+            if "residual_bounds" not in ck:
+                raise ValueError(f"{path} is a QP-base policy without its residual_bounds")
+            bounds = ResidualBounds.from_dict(ck["residual_bounds"])
+        return cls(policy, disc, zero_residual, name=path.name, control=control,
+                   qp_bounds=bounds)
 
     @torch.no_grad()
     def residual(self, obs: np.ndarray) -> np.ndarray:
         if self.zero_residual:
             return np.zeros(hum.NUM_HINGES)
         return self._mlp(obs)
+
+    def qp_residual(self, obs: np.ndarray) -> WbcResidual:
+        """The QP base's residual for observation `obs` (zero with zero_residual)."""
+        if self.zero_residual:
+            return ZERO_RESIDUAL
+        return self.qp_bounds.residual(self._mlp(obs))
 
     @torch.no_grad()
     def real_probability(self, window: np.ndarray) -> float:
@@ -236,9 +253,8 @@ def rollout(ref: Reference, net: DynamicsNet, cfg: RecoveryConfig | None = None,
     N = max(1, int(round(cfg.buffer_s * ref.fps)))
     rec = _Recorder(T)
     if net.control.wbc:  # the plan's frame: the estimate's, not a truth the reference carries
-        qvel = ref.est_qvel[0].copy()  # its root velocity averaged over the first 0.25 s:
-        qvel[0:3] = ref.est_qvel[: max(1, int(0.25 * ref.fps)), 0:3].mean(axis=0)  # denoised
-        state = env.reset(None, qpos=ref.est_qpos[0], qvel=qvel, on_floor=True)
+        qpos, qvel = qp_start_state(ref, 0)
+        state = env.reset(None, qpos=qpos, qvel=qvel, on_floor=True)
     else:
         state = env.reset(ref, 0)
     rec.simulated(0, state)
@@ -276,8 +292,9 @@ def rollout(ref: Reference, net: DynamicsNet, cfg: RecoveryConfig | None = None,
     for t in range(1, T):
         if progress is not None and t % N == 0:
             progress(t / T)
-        if net.control.wbc:  # zero residual: the QP base alone (a policy on it is not trained)
-            res = env.step_wbc(lambda t=t: wbc.command(plan, t))
+        if net.control.wbc:  # the policy's residual on the QP's task targets
+            r = ZERO_RESIDUAL if net.zero_residual else net.qp_residual(env.observation(ref, t))
+            res = env.step_wbc(lambda t=t, r=r: wbc.command(plan, t, r))
         else:
             obs = env.observation(ref, t)
             res = env.step(env.base_targets(ref, t, net.control) + net.residual(obs))

@@ -5,6 +5,10 @@ imitation reward compares the simulation with the truth, so it learns to correct
 errors. Reward = task_weight · (imitation − power penalty) + amp_weight · AMP reward.
 Resumable: everything is checkpointed to `<out>.ckpt` every few minutes; a CSV log with
 samples/s, returns, episode length and discriminator accuracy goes to `<out>.log.csv`.
+
+Two bases (`control`): PD targets (env.TrackingEnv, the residual on hinge targets), or with
+`control.wbc` the whole-body QP (wbc_env.WbcTrackingEnv, the residual on the QP's task
+targets, `DynamicsTrainConfig.qp_base`); the QP lineage's policy starts at exactly zero.
 """
 
 from __future__ import annotations
@@ -32,6 +36,7 @@ from services.dynamics.policy import ActorCritic
 from services.dynamics.ppo import PPOConfig, Rollout, update
 from services.dynamics.reference import Reference
 from services.dynamics.terrain import MAP_DIM
+from services.dynamics.wbc_env import QP_BOUNDS, make_wbc_env
 from services.weights.checkpoint import check_resumable, file_sha256, save_atomic
 
 # Settings added after checkpoints were written: those lacking one were trained with this value.
@@ -107,6 +112,22 @@ class DynamicsTrainConfig:
     # runs before it existed trained without (a checkpoint lacking the key resumes as False)
     odometry: bool = True
 
+    def __post_init__(self) -> None:
+        if self.control.wbc and self.max_residual != 1.0:
+            raise ValueError(f"max_residual={self.max_residual}: on the QP base the policy's "
+                             "action is normalised (wbc_env.ResidualBounds scales it); use 1.0")
+
+    @classmethod
+    def qp_base(cls, **overrides: Any) -> DynamicsTrainConfig:
+        """The settings of the QP-base lineage; `overrides` as the constructor's."""
+        base: dict[str, Any] = {
+            "control": BaseControl(balance=False, velocity_lead=False, wbc=True),
+            "max_residual": 1.0,
+            # exploration std e^-1.6 ≈ 0.2 of each bound: 1.7° posture, 1 cm root, 2 cm landing
+            "init_log_std": -1.6,
+        }
+        return cls(**{**base, **overrides})
+
     def as_dict(self) -> dict[str, Any]:
         """`asdict` with `control` flattened in place into its keys: the form checkpoints and
         the manifest store, and the resume check compares."""
@@ -140,9 +161,11 @@ def build_references(data: Path, limit: int, kinematics_weights: Path,
 def _subset_env(index: int, refs: list[Reference], envs: int, seed: int,
                 config: TrackingConfig):
     """Environment `index` tracks every envs-th reference from `index` on, so each holds
-    MuJoCo models for only its own few subjects (a model per subject per env adds up)."""
+    MuJoCo models for only its own few subjects (a model per subject per env adds up); on
+    the QP base when `config.control.wbc`."""
     subset = refs[index % envs::envs] or [refs[index % len(refs)]]
-    return make_tracking_env(index, subset, seed=seed, config=config)
+    make = make_wbc_env if config.control.wbc else make_tracking_env
+    return make(index, subset, seed=seed, config=config)
 
 
 class RealMotion:
@@ -221,6 +244,8 @@ def train(data: Path, out: Path, cfg: DynamicsTrainConfig, kinematics_weights: P
 
     model = ActorCritic(obs_dim, act_dim, tuple(cfg.hidden), cfg.init_log_std,
                         cfg.max_residual, map_dim=MAP_DIM)
+    if cfg.control.wbc:  # the untrained policy is exactly the QP base
+        model.zero_mean()
     disc = Discriminator(tuple(cfg.disc_hidden))
     opt = torch.optim.Adam(model.parameters(), lr=cfg.lr)
     dopt = torch.optim.Adam(disc.parameters(), lr=cfg.disc_lr)
@@ -252,6 +277,8 @@ def train(data: Path, out: Path, cfg: DynamicsTrainConfig, kinematics_weights: P
     fields = ["iteration", "samples", "elapsed_s", "samples_per_s", "mean_return",
               "mean_episode_len", "imitation", "amp_reward", "power", "disc_acc", "disc_loss",
               "policy_loss", "value_loss", "approx_kl", "clip_frac", "action_std", "lr"]
+    if cfg.control.wbc:
+        fields.append("qp_fallbacks_per_1000")
     new_log = not log_path.exists() or it == 0
     log_f = log_path.open("w" if new_log else "a", newline="")
     log = csv.DictWriter(log_f, fieldnames=fields)
@@ -275,7 +302,7 @@ def train(data: Path, out: Path, cfg: DynamicsTrainConfig, kinematics_weights: P
         t_it = time.monotonic()
         buf = {k: [] for k in ("obs", "act", "logp", "val", "rew", "done", "term", "nval",
                                "fake")}
-        imit, ampr, pw = [], [], []
+        imit, ampr, pw, fallback = [], [], [], []
         for _ in range(H):
             ot = torch.as_tensor(obs)
             a, logp, v = model.act(ot)
@@ -302,6 +329,7 @@ def train(data: Path, out: Path, cfg: DynamicsTrainConfig, kinematics_weights: P
             imit.append(step.info["imitation"].mean())
             ampr.append(r_amp.mean())
             pw.append(step.info["power"].mean())
+            fallback.append(step.info.get("qp_fallback", np.zeros(1)).mean())
             ep_ret += reward
             ep_len += 1
             for i in np.flatnonzero(done):
@@ -344,7 +372,8 @@ def train(data: Path, out: Path, cfg: DynamicsTrainConfig, kinematics_weights: P
                "power": float(np.mean(pw)), "disc_acc": dstats.get("disc_acc", float("nan")),
                "disc_loss": dstats.get("disc_loss", float("nan")),
                "action_std": model.log_std.detach().exp().mean().item(),
-               "lr": opt.param_groups[0]["lr"], **pstats}
+               "lr": opt.param_groups[0]["lr"],
+               "qp_fallbacks_per_1000": 1000.0 * float(np.mean(fallback)), **pstats}
         log.writerow({k: rec.get(k) for k in fields})
         log_f.flush()
         bar.update(1)
@@ -374,10 +403,13 @@ def train(data: Path, out: Path, cfg: DynamicsTrainConfig, kinematics_weights: P
         "machine": f"{platform.machine()}, {cfg.workers} env workers",
         "last_log": {k: rec.get(k) for k in fields},
     }
-    save_atomic({"kind": "dynamics", "policy_config": model.config,
-                 "controller": cfg.control.as_dict(),
-                 "disc_config": disc.config, "policy": model.state_dict(),
-                 "disc": disc.state_dict(), "train": summary}, out)
+    weights = {"kind": "dynamics", "policy_config": model.config,
+               "controller": cfg.control.as_dict(),
+               "disc_config": disc.config, "policy": model.state_dict(),
+               "disc": disc.state_dict(), "train": summary}
+    if cfg.control.wbc:  # what a normalised action meant in training (rollout scales by it)
+        weights["residual_bounds"] = summary["residual_bounds"] = QP_BOUNDS.as_dict()
+    save_atomic(weights, out)
     summary["sha256"] = file_sha256(out)
     if manifest_name:
         update_entry(out.parent, manifest_name, summary)

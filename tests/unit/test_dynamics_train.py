@@ -74,3 +74,58 @@ def test_warm_start_begins_from_the_source_policy(synth_dir, tiny_kinematics, tm
         train(synth_dir, tmp_path / "bad.pt",
               DynamicsTrainConfig(**{**cfg.__dict__, "init_from": str(src), "hidden": (16,)}),
               tiny_kinematics, progress=False, manifest_name=None)
+
+
+def test_qp_base_training_runs_resumes_and_loads(synth_dir, tiny_kinematics, tmp_path):
+    from typer.testing import CliRunner
+
+    from services.cli import app
+    from services.dynamics.wbc_config import ACTION_DIM
+    from services.dynamics.wbc_env import QP_BOUNDS
+
+    out = tmp_path / "dyn_qp.pt"
+    args = ["train", "dynamics", "--data", str(synth_dir), "--out", str(out), "--base", "qp",
+            "--sequences", "2", "--envs", "2", "--workers", "0", "--horizon", "8",
+            "--kinematics", str(tiny_kinematics)]
+    runner = CliRunner()
+    r = runner.invoke(app, [*args, "--max-iterations", "2"])
+    assert r.exit_code == 0, r.output
+    r = runner.invoke(app, [*args, "--max-iterations", "3"])  # resumes from the checkpoint
+    assert r.exit_code == 0, r.output
+    with out.with_suffix(".log.csv").open() as f:
+        rows = list(csv.DictReader(f))
+    assert [int(r["iteration"]) for r in rows] == [1, 2, 3]
+    assert all(0.0 <= float(r["qp_fallbacks_per_1000"]) <= 1000.0 for r in rows)
+    ck = torch.load(out, weights_only=False)
+    assert ck["controller"] == {"balance": False, "velocity_lead": False, "wbc": True}
+    assert ck["train"]["iterations"] == 3 and ck["train"]["samples"] == 3 * 2 * 8
+    assert ck["residual_bounds"] == QP_BOUNDS.as_dict()
+    net = DynamicsNet.load(out)
+    assert net.control.wbc and not net.zero_residual
+    assert net.policy.config["act_dim"] == ACTION_DIM
+    assert runner.invoke(app, [*args[:-2], "--base", "pid"]).exit_code == 2
+
+
+def test_the_untrained_qp_policy_is_exactly_the_base(synth_dir, tiny_kinematics, tmp_path):
+    import numpy as np
+
+    from services.dynamics.env import OBS_DIM
+
+    out = tmp_path / "untrained.pt"
+    cfg = DynamicsTrainConfig.qp_base(sequences=2, envs=2, workers=0, horizon=8, minutes=0.0,
+                                      hidden=(32,), disc_batch=16)
+    assert train(synth_dir, out, cfg, tiny_kinematics, progress=False,
+                 manifest_name=None)["iterations"] == 0
+    net = DynamicsNet.load(out)
+    obs = np.random.default_rng(0).normal(size=(8, OBS_DIM)).astype(np.float32) * 3.0
+    for o in obs:
+        r = net.qp_residual(o)
+        assert not (r.root.any() or r.landing.any() or r.posture.any())
+    dist, _ = net.policy.distribution(torch.as_tensor(obs))
+    assert not dist.mean.any()
+    # zero mean, not zero gradient: one policy-gradient step moves it
+    loss = -(dist.log_prob(torch.full(dist.mean.shape, 0.1)).sum(-1) * torch.arange(8.0)).mean()
+    loss.backward()
+    assert net.policy.actor[-1].weight.grad.abs().max() > 0
+    with pytest.raises(ValueError, match="max_residual=0.5"):
+        DynamicsTrainConfig.qp_base(max_residual=0.5)
