@@ -15,6 +15,7 @@ from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
 from dataclasses import asdict, dataclass
+from functools import cached_property
 
 import numpy as np
 
@@ -44,8 +45,8 @@ ROOT_BOUND_M = 0.05
 # landing: a third of the capture step's reach (wbc.CAPTURE_MAX_M 0.30 m), enough for the
 # estimate's step length and width errors without the policy taking over foot placement.
 LANDING_BOUND_M = 0.10
-# posture: 8.6°, of the order of the QP base's joint-angle error against the truth (MPJRE
-# 11° in row (b'), the estimate's own 2.3°): room to bend a hip or an ankle for balance.
+# posture: 8.6°, of the order of the QP base's joint-angle error against the truth (MPJRE,
+# docs/dynamics_eval.md; several times the estimate's own): room to bend a hip or an ankle.
 POSTURE_BOUND_RAD = 0.15
 # an episode starts on the estimate's root velocity averaged over this long (one frame's is
 # noisy), as rollout starts a session
@@ -65,11 +66,13 @@ class ResidualBounds:
             if not (np.isfinite(v) and v > 0.0):
                 raise ValueError(f"residual bound {name}={v} must be a positive number")
 
-    @property
+    @cached_property
     def scale(self) -> np.ndarray:
-        """(ACTION_DIM,) the bound of each action entry."""
+        """(ACTION_DIM,) the bound of each action entry (read-only)."""
         per = asdict(self)
-        return np.concatenate([np.full(n, per[name]) for name, n in ACTION_LAYOUT])
+        out = np.concatenate([np.full(n, per[name]) for name, n in ACTION_LAYOUT])
+        out.flags.writeable = False
+        return out
 
     def residual(self, action: np.ndarray) -> WbcResidual:
         """The QP residual of a normalised action (ACTION_DIM,), clipped to [-1, 1]."""
