@@ -35,6 +35,7 @@ from services.motion.signals import smoothstep
 from services.motion.soles import contact_runs
 
 STILL_FOOT_MPS = 0.3  # without insoles, a foot slower than this (horizontally) stands
+SWING_CLEARANCE_M = 0.03
 FLAT_BLEND = 0.35  # share of a swing at each end over which the foot turns flat
 ROOT_CUTOFF_HZ = 3.0  # low-pass of the root correction (the load transfer between feet)
 ROOT_Z_CUTOFF_HZ = 4.0  # low-pass of the pelvis height path (twice the step frequency)
@@ -110,6 +111,9 @@ def _foot_offsets(est: np.ndarray, stance: np.ndarray, pin_z: float
     for (a, b), pin in zip(runs, pins, strict=True):
         target[a : b + 1] = pin
     target[:, 2] = np.maximum(target[:, 2], pin_z)  # no swing target below the floor
+    # a swing clears the floor: at least SWING_CLEARANCE_M over the stance height at mid
+    # swing (a half sine over the swing), so a low estimated swing does not scuff the toe box
+    target[:, 2] = np.maximum(target[:, 2], pin_z + SWING_CLEARANCE_M * np.sin(np.pi * phase))
     for (_, b), (a2, _) in zip(runs[:-1], runs[1:], strict=True):
         # a soft landing: over the swing's last FLAT_BLEND the height descends to the floor
         # on a minimum-jerk curve, so the foot arrives with no vertical speed
