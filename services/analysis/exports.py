@@ -12,7 +12,7 @@ joint_pos, contact; optionally torque, grf, source) and writes:
 * trc — the joint centres, mm, in OpenSim's y-up frame (x forward, y up, z right).
 * mot — an OpenSim Storage: the clinical angles (degrees) and, when present, the GRF in
   OpenSim's per-foot form (l_/r_ground_force_vx, vy, vz, px, py, pz: N and m, y up).
-* bvh — the SMPL hierarchy with rotations (services.motion.bvh.write_bvh, y up, cm).
+* bvh — the SMPL hierarchy with rotations (services.formats.bvh.write_bvh, y up, cm).
 * csv — one row per frame: time, root, 24 joint centres (m), angles (deg), contact, GRF, source.
 """
 
@@ -213,7 +213,7 @@ def _mot(a: dict[str, np.ndarray], fps: float, name: str) -> str:
 
 def _bvh(a: dict[str, np.ndarray], fps: float, height: float, mass: float | None,
          path: Path) -> None:
-    from services.motion.bvh import write_bvh
+    from services.formats.bvh import write_bvh
     from services.motion.clip import Motion
 
     motion = Motion(fps=fps, root_pos=a["root_pos"], local_quat=rot.quat_normalize(

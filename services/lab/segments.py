@@ -23,6 +23,7 @@ from services.analysis.clinical_angles import cardan_yxz
 from services.analysis.events import SIDES
 from services.body import rotations as rot
 from services.body.skeleton import NUM_JOINTS, Skeleton, local_from_global
+from services.formats.bvh import euler_angles
 from services.lab.geometry import (
     ANKLE,
     ELBOW,
@@ -39,7 +40,6 @@ from services.lab.geometry import (
 )
 from services.lab.marker_set import MarkerSet
 from services.lab.recording import LabImportError, LabRecording
-from services.motion.bvh import euler_angles
 from services.motion.upper_body import upper_body
 from services.signals import contact_runs, lowpass
 

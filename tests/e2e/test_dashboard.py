@@ -30,7 +30,7 @@ CHROMIUM = Path("/usr/bin/chromium")
 CHROMIUM_ARGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-background-networking",
                  "--disable-component-update", "--disable-sync", "--no-first-run"]
 ARTIFACTS = ROOT / "var" / "e2e"
-CLI = [sys.executable, "-m", "services.cli_platform"]
+CLI = [sys.executable, "-m", "services.cli.platform"]
 EMAIL, PASSWORD = "clinician@e2e.test", "e2e-passphrase-1"
 PROCESS_TIMEOUT_MS = 150_000
 RENDER_TIMEOUT_MS = 180_000

@@ -18,13 +18,13 @@ from pathlib import Path
 import httpx
 import pytest
 
-from api.client import GripClient
+from services.cli.client import GripClient
 from services.settings import Settings
 
 ROOT = Path(__file__).resolve().parents[2]
 PG_ADMIN = "postgresql://postgres@127.0.0.1:5432/test"
 REDIS = "redis://127.0.0.1:6379/13"
-CLI = [sys.executable, "-m", "services.cli_platform"]
+CLI = [sys.executable, "-m", "services.cli.platform"]
 WEIGHTS_DIR = Path(os.environ.get("GRIP_WEIGHTS_DIR") or Settings().weights_dir)
 # what a run that succeeds needs: the shipped checkpoints of the pipeline's networks
 MISSING_WEIGHTS = [n for n in ("kinematics.pt", "dynamics.pt") if not (WEIGHTS_DIR / n).exists()]

@@ -10,7 +10,7 @@ import pytest
 import redis
 from platform_stack import PG_ADMIN, REDIS, needs_weights
 
-from services.bench_scale import bench
+from services.cli.bench_scale import bench
 
 
 @needs_weights

@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 from platform_stack import Processed, Stack, needs_weights
 
-from api.client import ApiError
+from services.cli.client import ApiError
 from services.pipeline import stage_names
 from services.render.encode import probe
 from services.settings import Settings

@@ -82,7 +82,8 @@ def broker_pid(stack: Stack) -> int:
 def worker_pid(stack: Stack) -> int:
     """The worker's parent (supervised by serve)."""
     return wait_for("the worker", lambda: next(
-        (p for p in children(serve_pid(stack)) if "cli_platform worker" in cmdline(p)), None))
+        (p for p in children(serve_pid(stack))
+         if "services.cli.platform worker" in cmdline(p)), None))
 
 
 def fresh_copy(src: Path, dest: Path, tag: str) -> Path:

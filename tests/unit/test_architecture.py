@@ -15,14 +15,13 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[2]
 LAYERED = ("services", "api", "workers")
 
-# room -> the rooms it may import (besides itself); the CLI's modules are services/cli*.py and
-# the bench tools they drive (services/bench_*.py)
+# room -> the rooms it may import (besides itself)
 _BASE = {"signals", "body", "atomic", "settings"}
 RULES: dict[str, set[str]] = {
     "signals": set(),
     "atomic": set(),
     "settings": set(),
-    "formats": set(),
+    "formats": _BASE | {"motion"},
     "body": {"signals"},
     "weights": {"atomic", "settings"},
     "result": {"atomic"},
@@ -50,8 +49,7 @@ def room_of(module: str) -> str | None:
         return parts[0]
     if parts[0] != "services" or len(parts) < 2:
         return None
-    name = parts[1]
-    return "cli" if name.startswith(("cli", "bench_")) else name
+    return parts[1]
 
 
 def _module_name(path: Path, root: Path) -> str:

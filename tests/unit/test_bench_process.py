@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from services.bench_process import bench, run_child
+from services.cli.bench_process import bench, run_child
 from services.pipeline import RENDER_STAGE, stage_names
 
 

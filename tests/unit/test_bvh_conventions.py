@@ -12,8 +12,8 @@ import pytest
 
 from services.body import rotations as rot
 from services.body.skeleton import JOINT_NAMES, NUM_JOINTS, PARENTS
+from services.formats.bvh import euler_angles, joint_map, parse_bvh, read_bvh, write_bvh
 from services.motion.activities import Stand, Walk
-from services.motion.bvh import euler_angles, joint_map, parse_bvh, read_bvh, write_bvh
 from services.motion.clip import Motion
 from services.motion.gait_params import GaitParams, Subject
 from services.motion.procedural import generate

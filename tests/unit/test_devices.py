@@ -14,7 +14,7 @@ import typer
 from typer.testing import CliRunner
 
 from services.body import rotations as rot
-from services.cli_analysis import register
+from services.cli.analysis import register
 from services.kinematics.evaluate import score_session
 from services.kinematics.infer import shipped_model
 from services.motion.activities import Stand, Walk

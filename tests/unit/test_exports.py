@@ -16,11 +16,11 @@ from services.analysis import exports
 from services.analysis.events import detect_events
 from services.analysis.exports import FORMATS, export, frame_angles
 from services.body.skeleton import JOINT_NAMES, NUM_JOINTS
-from services.cli_analysis import register
+from services.cli.analysis import register
 from services.formats.axes import up_rotation
+from services.formats.bvh import read_bvh
 from services.formats.opensim import read_mot, read_trc
 from services.motion.activities import Stand, Walk
-from services.motion.bvh import read_bvh
 from services.motion.gait_params import GaitParams, Subject
 from services.motion.procedural import generate
 

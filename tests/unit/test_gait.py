@@ -17,7 +17,7 @@ from services.analysis.gait import analyse, estimate_height_m, recovered_stretch
 from services.analysis.report import format_report
 from services.body import rotations as rot
 from services.body.skeleton import NUM_JOINTS, Skeleton
-from services.cli_analysis import register
+from services.cli.analysis import register
 from services.motion.activities import Stand, Walk
 from services.motion.gait_params import GaitParams, Pathology, Subject, resolve_gait
 from services.motion.procedural import generate

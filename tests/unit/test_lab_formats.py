@@ -13,7 +13,7 @@ import typer
 from typer.testing import CliRunner
 
 from services import lab
-from services.cli_analysis import register
+from services.cli.analysis import register
 from services.lab.validation import realdata_dir
 
 REAL = realdata_dir()

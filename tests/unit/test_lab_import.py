@@ -17,7 +17,7 @@ from services.analysis import clinical_angles as ca
 from services.analysis.gait import analyse
 from services.body import rotations as rot
 from services.body.skeleton import Skeleton
-from services.cli_analysis import register
+from services.cli.analysis import register
 from services.lab import control as lc
 from services.lab.validation import event_errors, import_fidelity, realdata_dir
 from services.motion.procedural import generate

@@ -13,7 +13,7 @@ import typer
 from typer.testing import CliRunner
 
 from services.body.skeleton import Skeleton
-from services.cli_analysis import register
+from services.cli.analysis import register
 from services.lab import control as lc
 from services.lab import windows as lw
 from services.sensors.format import Session

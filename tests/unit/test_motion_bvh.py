@@ -10,14 +10,14 @@ import pytest
 
 from services.body import rotations as rot
 from services.body.skeleton import JOINT_INDEX, NUM_JOINTS, PARENTS
-from services.motion.activities import Stand, TurnInPlace, Walk
-from services.motion.bvh import (
+from services.formats.bvh import (
     bvh_global_rotations,
     euler_angles,
     parse_bvh,
     read_bvh,
     write_bvh,
 )
+from services.motion.activities import Stand, TurnInPlace, Walk
 from services.motion.clip import Motion
 from services.motion.gait_params import GaitParams, Subject
 from services.motion.procedural import generate

@@ -13,7 +13,7 @@ from typer.testing import CliRunner
 from services import lab
 from services.analysis.gait import analyse
 from services.analysis.report import format_report
-from services.cli_analysis import register
+from services.cli.analysis import register
 from services.lab.validation import realdata_dir
 from services.motion.activities import Stand, Walk
 from services.motion.gait_params import GaitParams, Subject, resolve_gait

@@ -28,7 +28,7 @@ def bench_process(
 ) -> None:
     """Wall time and peak RSS of `grip process` per session length, each in a fresh process
     (KinematicsNet, physics, analysis; no preview)."""
-    from services.bench_process import bench
+    from services.cli.bench_process import bench
 
     r = bench(_floats(minutes, "--minutes"), work, timeout)
     if as_json:
@@ -60,7 +60,7 @@ def bench_scale(
 ) -> None:
     """Sessions processed per minute by N worker processes on the production stack
     (PostgreSQL, Redis, blobs on files; no preview), each run processed exactly once."""
-    from services.bench_scale import bench
+    from services.cli.bench_scale import bench
 
     counts = [int(w) for w in _floats(workers, "--workers")]
     r = bench(counts, sessions, work, database_url, broker_url, timeout)
@@ -79,7 +79,7 @@ def bench_scale(
 
 def register(app: typer.Typer) -> None:
     """Add `bench process` and `bench scale` to `app`."""
-    from services.cli_platform import bench_group
+    from services.cli.platform import bench_group
 
     bench_group(app).command("process")(bench_process)
     bench_group(app).command("scale")(bench_scale)

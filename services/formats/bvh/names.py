@@ -5,7 +5,7 @@ Conventions recognised by name (case, separators and namespace prefixes such as
 "mixamorig:" or "Armature|" ignored):
 * CMU / Mixamo / LAFAN1: side as a prefix — LeftUpLeg, LeftLeg, LeftFoot, LeftToeBase /
   LeftToe, LeftShoulder, LeftArm, LeftForeArm, LeftHand (mixamorig:LeftUpLeg; LAFAN1 adds
-  nothing new by name, but its rest pose is not a standing one: see bvh_rest);
+  nothing new by name, but its rest pose is not a standing one: see rest.py);
 * Unity / Mecanim humanoid: LeftUpperLeg, LeftLowerLeg, LeftUpperArm, LeftLowerArm, LeftToes,
   and the suffixed exporters' UpperLeg_L, LowerLeg_L, Foot_L, Toes_L, Shoulder_L, UpperArm_L,
   LowerArm_L, Hand_L (also ".L", " L", "_Left"); Chest / UpperChest are spine joints;

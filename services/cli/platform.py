@@ -92,7 +92,7 @@ def _supervised_worker(concurrency: int):  # noqa: ANN202 (workers.supervise.Sup
     from workers.embedded_broker import die_with_parent
     from workers.supervise import Supervisor
 
-    cmd = [sys.executable, "-m", "services.cli_platform", "worker",
+    cmd = [sys.executable, "-m", "services.cli.platform", "worker",
            "--concurrency", str(concurrency)]
     return Supervisor(cmd, env=os.environ.copy(), preexec=die_with_parent).start()
 
@@ -169,7 +169,7 @@ def demo(
 ) -> None:
     """Upload an example session, follow its run with a progress bar, and save the result;
     exits 0 only when the run succeeded."""
-    from api.demo import run_demo
+    from services.cli.demo import run_demo
 
     code = run_demo(api_url=api_url, key=key, seconds=seconds, out=out, timeout_s=timeout)
     raise typer.Exit(code)
@@ -184,7 +184,7 @@ def bench_api(
     duration: float = typer.Option(60.0, help="seconds of GET load"),
 ) -> None:
     """Upload → succeeded latency with one worker, and GET latency p50/p95/p99 under load."""
-    from api.bench import bench_api as run
+    from services.cli.bench_api import bench_api as run
 
     run(api_url=api_url, key=key, session_seconds=session_seconds, rate=rate,
         duration=duration)
@@ -198,7 +198,7 @@ def bench_chaos(
     """kill -9 worker pool processes, worker parents and the API at random stages of runs on
     a private embedded stack; prints runs lost, runs stuck and the time to recover (exit 1
     unless nothing was lost or stuck and every run recovered within 60 s)."""
-    from api.chaos import bench_chaos as run
+    from services.cli.chaos import bench_chaos as run
 
     raise typer.Exit(run(trials=trials, seconds=seconds, seed=seed))
 

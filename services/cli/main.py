@@ -287,10 +287,10 @@ def bench_kinematics(weights: Path = typer.Option(None)) -> None:
 
 
 def _register_extensions() -> None:
-    from services.cli_analysis import register as register_analysis
-    from services.cli_bench import register as register_bench
-    from services.cli_platform import register as register_platform
-    from services.cli_render import register as register_render
+    from services.cli.analysis import register as register_analysis
+    from services.cli.bench import register as register_bench
+    from services.cli.platform import register as register_platform
+    from services.cli.render import register as register_render
 
     register_analysis(app)
     register_platform(app)

@@ -1,15 +1,15 @@
-"""BVH motion files: read any common skeleton onto the SMPL tree, write ours.
+"""Reading BVH motion files: any common skeleton onto the SMPL tree.
 
 Reading parses HIERARCHY/MOTION with any channel order (the rotation channels, in the order
 listed, compose as intrinsic rotations: R = R_c1 · R_c2 · R_c3), then retargets by joint
 NAMES (CMU, Mixamo, Unity/Mecanim, LAFAN1, Blender, Xsens-style and SMPL names, or a user's
-YAML mapping: `bvh_names`). Each SMPL joint takes the
+YAML mapping: `names`). Each SMPL joint takes the
 GLOBAL rotation of its BVH joint relative to that joint's rest pose, times a rest alignment
 carrying the SMPL bone onto the BVH rest bone's direction for the limbs, so T-pose, A-pose and
 other rest conventions all land right. The BVH world's up and left axes come from its rest
 skeleton (head above the feet, left hip on the left), so y-up and z-up files both convert to
 our z-up world; a rest pose that does not stand (LAFAN1) takes both from the motion
-(`bvh_rest`). Root translation is scaled by the height ratio; units (m, cm, mm, inches) are
+(`rest`). Root translation is scaled by the height ratio; units (m, cm, mm, inches) are
 inferred from the skeleton's size. SMPL joints without a BVH joint keep the identity; BVH
 joints without an SMPL joint are ignored. The result is resampled to `fps`.
 """
@@ -32,15 +32,11 @@ from services.body.skeleton import (
     Skeleton,
     local_from_global,
 )
-from services.motion import bvh_names, bvh_rest
-from services.motion.bvh_names import NAME_MAP, load_mapping, normalise_name
-from services.motion.bvh_write import MIXAMO_NAMES, UNITS_M, euler_angles, write_bvh
+from services.formats.bvh import names as bvh_names
+from services.formats.bvh import rest as bvh_rest
+from services.formats.bvh.write import UNITS_M
 from services.motion.clip import Motion
 from services.motion.resample import resample
-
-__all__ = ["MIXAMO_NAMES", "NAME_MAP", "UNITS_M", "BvhData", "BvhJoint", "bvh_global_rotations",
-           "bvh_to_motion", "euler_angles", "joint_map", "load_mapping", "normalise_name",
-           "parse_bvh", "read_bvh", "write_bvh"]
 
 _AXES = {"X": 0, "Y": 1, "Z": 2}
 
@@ -227,7 +223,7 @@ def bvh_global_rotations(data: BvhData) -> tuple[np.ndarray, np.ndarray]:
 
 
 def joint_map(data: BvhData, user: dict[int, list[str]] | None = None) -> dict[int, int]:
-    """SMPL joint index → BVH joint index, by name or the user's mapping (bvh_names)."""
+    """SMPL joint index → BVH joint index, by name or the user's mapping (names.py)."""
     return bvh_names.joint_map([j.name for j in data.joints], [j.parent for j in data.joints],
                                user)
 
@@ -310,7 +306,7 @@ def read_bvh(
     if not path.is_file():
         raise ValueError(f"BVH: {path}: no such file")
     data = parse_bvh(path.read_text(errors="replace"))
-    user = load_mapping(mapping) if mapping is not None else None
+    user = bvh_names.load_mapping(mapping) if mapping is not None else None
     return bvh_to_motion(data, height_m=height_m, mass_kg=mass_kg, fps=fps, units=units,
                          user_map=user)
 

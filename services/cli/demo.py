@@ -9,7 +9,7 @@ import httpx
 import typer
 from tqdm import tqdm
 
-from api.client import ApiError, GripClient
+from services.cli.client import ApiError, GripClient
 
 DEMO_SUBJECT = "DEMO-001"
 DEMO_SEED = 7

@@ -22,8 +22,8 @@ import httpx
 import numpy as np
 import typer
 
-from api.bench import _wait_for_key
-from api.client import TERMINAL, GripClient
+from services.cli.bench_api import _wait_for_key
+from services.cli.client import TERMINAL, GripClient
 
 TARGETS = ("pool", "worker", "api")
 STAGES = ("queued", "kinematics", "dynamics", "render")
@@ -63,7 +63,7 @@ class ChaosStack:
     def start(self) -> None:
         log = self.base / "serve.log"
         with open(log, "ab") as out:
-            self.proc = subprocess.Popen([sys.executable, "-m", "services.cli_platform",
+            self.proc = subprocess.Popen([sys.executable, "-m", "services.cli.platform",
                                           "serve", "--with-worker"], env=self.env,
                                          stdout=out, stderr=subprocess.STDOUT,
                                          start_new_session=True)
@@ -95,7 +95,7 @@ class ChaosStack:
                 cmd = (p / "cmdline").read_bytes()
             except OSError:
                 continue
-            if ppid == self.proc.pid and b"cli_platform\0worker" in cmd:
+            if ppid == self.proc.pid and b"services.cli.platform\0worker" in cmd:
                 return int(p.name)
         return None
 

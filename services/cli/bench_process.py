@@ -2,7 +2,7 @@
 each in a fresh process (what `grip process` does: the pipeline without the preview, and the
 RESULT written), so that one length's heap does not carry into the next.
 
-Run as `python -m services.bench_process SESSION RESULT REPORT.json`, this module is that child:
+Run as `python -m services.cli.bench_process SESSION RESULT REPORT.json`, this module is that child:
 it processes SESSION, writes RESULT and the stage timings to REPORT.json.
 """
 
@@ -35,7 +35,7 @@ def session_of(minutes: float, work: Path) -> Path:
 
 def run_child(session: Path, result: Path, report: Path, timeout_s: float) -> dict[str, Any]:
     """Process `session` in a fresh Python process; its wall time, peak RSS and timings."""
-    cmd = [sys.executable, "-m", "services.bench_process", str(session), str(result),
+    cmd = [sys.executable, "-m", "services.cli.bench_process", str(session), str(result),
            str(report)]
     start = time.perf_counter()
     proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)

@@ -18,7 +18,7 @@ import httpx
 import numpy as np
 import typer
 
-from api.client import GripClient
+from services.cli.client import GripClient
 
 READY_TIMEOUT_S = 120.0
 TARGET_UPLOAD_S = 10.0
@@ -39,7 +39,7 @@ def private_stack() -> Iterator[tuple[str, str]]:
         env.update({"GRIP_VAR_DIR": str(Path(tmp) / "var"), "GRIP_PORT": str(port),
                     "PYTHONUNBUFFERED": "1"})
         log = open(Path(tmp) / "serve.log", "w+b")  # noqa: SIM115 (closed below)
-        proc = subprocess.Popen([sys.executable, "-m", "services.cli_platform", "serve",
+        proc = subprocess.Popen([sys.executable, "-m", "services.cli.platform", "serve",
                                  "--with-worker"], env=env, stdout=log,
                                 stderr=subprocess.STDOUT, start_new_session=True)
         url = f"http://127.0.0.1:{port}"
@@ -121,7 +121,7 @@ def _row(name: str, values: list[float]) -> str:
 def bench_api(api_url: str | None, key: str | None, session_seconds: float, rate: float,
               duration: float) -> None:
     """Run the benchmark and print its figures."""
-    from api.demo import example_session
+    from services.cli.demo import example_session
 
     if (api_url is None) != (key is None):
         raise typer.BadParameter("give both --api-url and --key, or neither (private stack)")

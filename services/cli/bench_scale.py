@@ -23,7 +23,7 @@ from typing import Any
 
 READY_TIMEOUT_S = 120.0
 POLL_S = 0.25
-CLI = [sys.executable, "-m", "services.cli_platform"]
+CLI = [sys.executable, "-m", "services.cli.platform"]
 
 
 @dataclass
@@ -124,7 +124,7 @@ def _run_states(db_url: str, ids: list[int]) -> dict[int, tuple[str, str | None,
 def measure(workers: int, sessions: list[Path], base: Path, admin_url: str, broker_url: str,
             timeout_s: float) -> dict[str, Any]:
     """Throughput of `workers` worker processes on `sessions`, on a stack of its own."""
-    from api.client import GripClient
+    from services.cli.client import GripClient
 
     stack = BenchStack(base.resolve(), admin_url, broker_url)
     base.mkdir(parents=True, exist_ok=True)

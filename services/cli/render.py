@@ -73,6 +73,6 @@ def bench_render(
 def register(app: typer.Typer) -> None:
     """Add `render` and `bench render` to `app`."""
     app.command("render")(render)
-    from services.cli_platform import bench_group
+    from services.cli.platform import bench_group
 
     bench_group(app).command("render")(bench_render)
