@@ -32,6 +32,7 @@ from services.analysis.events import SIDES, detect_events
 from services.analysis.gait import estimate_height_m
 from services.body import rotations as rot
 from services.body.skeleton import FOOT_JOINTS, JOINT_NAMES, NUM_JOINTS
+from services.formats.c3d import C3dAnalogs, C3dEvent, write_c3d
 from services.signals import lowpass
 
 FORMATS = ("c3d", "trc", "mot", "bvh", "csv")
@@ -106,69 +107,54 @@ def _c3d_name(side: str, joint: str, kind: str) -> str:
     return f"{side[0].upper()}{joint.capitalize()}{kind}"
 
 
+def _c3d_analogs(a: dict[str, np.ndarray], fps: float) -> C3dAnalogs:
+    """Per foot a virtual type-2 plate over the whole floor carrying that foot's GRF, applied
+    at the ankle's ground projection (moments about the plate origin, N·mm)."""
+    f = a["grf"]
+    cop = _ground_point(a) * 1000.0
+    chans, names = [], []
+    for s in range(2):
+        fx, fy, fz = f[:, s, 0], f[:, s, 1], f[:, s, 2]
+        px, py = cop[:, s, 0], cop[:, s, 1]
+        chans += [fx, fy, fz, py * fz, -px * fz, px * fy - py * fx]
+        names += [f"Force.Fx{s + 1}", f"Force.Fy{s + 1}", f"Force.Fz{s + 1}",
+                  f"Moment.Mx{s + 1}", f"Moment.My{s + 1}", f"Moment.Mz{s + 1}"]
+    L = PLATE_HALF_SIZE_MM
+    corners = np.array([[L, L, 0.0], [-L, L, 0.0], [-L, -L, 0.0], [L, -L, 0.0]])
+    return C3dAnalogs(rate=fps, labels=names, values=np.stack(chans),
+                      units=["N", "N", "N", "Nmm", "Nmm", "Nmm"] * 2,
+                      plate_corners=[corners, corners])
+
+
+def _c3d_events(a: dict[str, np.ndarray], fps: float) -> list[C3dEvent]:
+    if "contact" not in a:
+        return []
+    ev = detect_events(a["contact"], fps)
+    return [C3dEvent(float(t), side.capitalize(), kind, 1 if kind == "Foot Strike" else 2)
+            for side in SIDES
+            for kind, times in (("Foot Strike", ev[side].initial_contact),
+                                ("Foot Off", ev[side].toe_off))
+            for t in times]
+
+
 def _write_c3d(a: dict[str, np.ndarray], fps: float, height: float, mass: float | None,
                path: Path) -> None:
-    import ezc3d
-
-    T = a["root_pos"].shape[0]
-    labels = list(JOINT_NAMES)
-    series = [a["joint_pos"][:, j] * 1000.0 for j in range(NUM_JOINTS)]
+    points = {n: a["joint_pos"][:, j] * 1000.0 for j, n in enumerate(JOINT_NAMES)}
     angles = frame_angles(a, fps)
     angle_labels = [_c3d_name(s, j, "Angles") for s in SIDES for j in ("pelvis", *ca.JOINTS)]
-    series += [angles[s][j] for s in SIDES for j in ("pelvis", *ca.JOINTS)]
+    points.update(zip(angle_labels, [angles[s][j] for s in SIDES for j in ("pelvis", *ca.JOINTS)],
+                      strict=True))
+    point_params: dict[str, list] = {"ANGLES": angle_labels, "ANGLE_UNITS": ["deg"]}
     moments = _frame_moments(a, mass)
-    moment_labels: list[str] = []
     if moments is not None:
         moment_labels = [_c3d_name(s, j, "Moment") for s in SIDES for j in ca.JOINTS]
-        series += [moments[s][j] * 1000.0 for s in SIDES for j in ca.JOINTS]
-    labels += angle_labels + moment_labels
-    pts = np.ones((4, len(labels), T))
-    pts[:3] = np.stack(series, axis=1).transpose(2, 1, 0)
-    c = ezc3d.c3d()
-    c["parameters"]["POINT"]["RATE"]["value"] = [fps]
-    c["parameters"]["POINT"]["LABELS"]["value"] = tuple(labels)
-    c["parameters"]["POINT"]["UNITS"]["value"] = ["mm"]
-    c.add_parameter("POINT", "ANGLES", angle_labels)
-    c.add_parameter("POINT", "ANGLE_UNITS", ["deg"])
-    if moment_labels:
-        c.add_parameter("POINT", "MOMENTS", moment_labels)
-        c.add_parameter("POINT", "MOMENT_UNITS", ["Nmm"])
-    c["data"]["points"] = pts
-    if "grf" in a:
-        f = a["grf"]
-        cop = _ground_point(a) * 1000.0
-        chans, names = [], []
-        for s in range(2):
-            fx, fy, fz = f[:, s, 0], f[:, s, 1], f[:, s, 2]
-            px, py = cop[:, s, 0], cop[:, s, 1]
-            chans += [fx, fy, fz, py * fz, -px * fz, px * fy - py * fx]
-            names += [f"Force.Fx{s + 1}", f"Force.Fy{s + 1}", f"Force.Fz{s + 1}",
-                      f"Moment.Mx{s + 1}", f"Moment.My{s + 1}", f"Moment.Mz{s + 1}"]
-        c["parameters"]["ANALOG"]["RATE"]["value"] = [fps]
-        c["parameters"]["ANALOG"]["LABELS"]["value"] = tuple(names)
-        c["parameters"]["ANALOG"]["UNITS"]["value"] = ["N", "N", "N", "Nmm", "Nmm", "Nmm"] * 2
-        c["data"]["analogs"] = np.stack(chans)[None]
-        L = PLATE_HALF_SIZE_MM
-        corners = np.array([[L, L, 0.0], [-L, L, 0.0], [-L, -L, 0.0], [L, -L, 0.0]]).T
-        c["parameters"]["FORCE_PLATFORM"]["USED"]["value"] = [2]
-        c["parameters"]["FORCE_PLATFORM"]["TYPE"]["value"] = [2, 2]
-        c["parameters"]["FORCE_PLATFORM"]["ZERO"]["value"] = [1, 0]
-        c["parameters"]["FORCE_PLATFORM"]["CORNERS"]["value"] = np.stack([corners] * 2, -1)
-        c["parameters"]["FORCE_PLATFORM"]["ORIGIN"]["value"] = np.zeros((3, 2))
-        c["parameters"]["FORCE_PLATFORM"]["CHANNEL"]["value"] = np.arange(1, 13).reshape(2, 6).T
-    if "contact" in a:
-        ev = detect_events(a["contact"], fps)
-        for side in SIDES:
-            for kind, times in (("Foot Strike", ev[side].initial_contact),
-                                ("Foot Off", ev[side].toe_off)):
-                for t in times:
-                    c.add_event(time=[0, float(t)], context=side.capitalize(), label=kind,
-                                icon_id=1 if kind == "Foot Strike" else 2)
-    c.add_parameter("SUBJECTS", "NAMES", ["subject"])
-    c.add_parameter("PROCESSING", "Height", [height * 1000.0])
-    if mass is not None:
-        c.add_parameter("PROCESSING", "Bodymass", [mass])
-    c.write(str(path))
+        points.update(zip(moment_labels,
+                          [moments[s][j] * 1000.0 for s in SIDES for j in ca.JOINTS], strict=True))
+        point_params |= {"MOMENTS": moment_labels, "MOMENT_UNITS": ["Nmm"]}
+    processing = {"Height": [height * 1000.0]} | ({} if mass is None else {"Bodymass": [mass]})
+    write_c3d(path, fps, points, units="mm", point_params=point_params,
+              analogs=_c3d_analogs(a, fps) if "grf" in a else None, events=_c3d_events(a, fps),
+              params={"SUBJECTS": {"NAMES": ["subject"]}, "PROCESSING": processing})
 
 
 def _trc(a: dict[str, np.ndarray], fps: float, name: str) -> str:

@@ -16,6 +16,8 @@ import numpy as np
 
 from services import lab
 from services.body import rotations as rot
+from services.formats import c3d
+from services.formats.c3d import C3dAnalogs
 from services.motion.activities import Activity, Stand, Walk
 from services.motion.clip import Motion
 from services.motion.gait_params import GaitParams, Subject
@@ -147,49 +149,30 @@ def write_c3d(trial: ControlTrial, path: str | Path, *, units: str = "mm", up: s
     """The trial as a C3D in `units` (mm or m) with vertical axis `up` (POINT:Y_SCREEN says
     so unless y_screen is False): markers, subject (PROCESSING), one type-2 force plate whose
     own axes are our world's, and the events."""
-    import ezc3d
-
     if units not in ("mm", "m"):
         raise ValueError(f"units={units!r} must be 'mm' or 'm'")
     scale = 1000.0 if units == "mm" else 1.0
     M = lab.up_rotation(up).T  # ours → file
-    names = list(trial.markers)
-    T = trial.motion.num_frames
-    pts = np.ones((4, len(names), T))
-    pts[:3] = np.stack([trial.markers[k] @ M.T * scale for k in names], 1).transpose(2, 1, 0)
-    c = ezc3d.c3d()
-    c["parameters"]["POINT"]["RATE"]["value"] = [RATE]
-    c["parameters"]["POINT"]["LABELS"]["value"] = tuple(names)
-    c["parameters"]["POINT"]["UNITS"]["value"] = [units]
-    if y_screen:
-        c.add_parameter("POINT", "Y_SCREEN", [f"+{up.upper()}"])
-    c["data"]["points"] = pts
-    c.add_parameter("PROCESSING", "Bodymass", [trial.motion.mass_kg])
-    c.add_parameter("PROCESSING", "Height", [trial.motion.height_m * 1000.0])
+    points = {k: v @ M.T * scale for k, v in trial.markers.items()}
+    processing = {"Bodymass": [trial.motion.mass_kg], "Height": [trial.motion.height_m * 1000.0]}
     for side in ("L", "R"):
-        c.add_parameter("PROCESSING", f"{side}KneeWidth", [KNEE_WIDTH_M * 1000.0])
-        c.add_parameter("PROCESSING", f"{side}AnkleWidth", [ANKLE_WIDTH_M * 1000.0])
+        processing[f"{side}KneeWidth"] = [KNEE_WIDTH_M * 1000.0]
+        processing[f"{side}AnkleWidth"] = [ANKLE_WIDTH_M * 1000.0]
+    analogs = None
     if with_plate:
         f = trial.plate_force
         p = (trial.plate_cop - trial.plate_centre) * scale
         moments = np.stack([p[:, 1] * f[:, 2], -p[:, 0] * f[:, 2],
                             p[:, 0] * f[:, 1] - p[:, 1] * f[:, 0]], 1)
-        c["parameters"]["ANALOG"]["RATE"]["value"] = [ANALOG_RATE]
-        c["parameters"]["ANALOG"]["LABELS"]["value"] = ("Fx1", "Fy1", "Fz1", "Mx1", "My1",
-                                                        "Mz1")
-        mu = "Nmm" if units == "mm" else "Nm"
-        c["parameters"]["ANALOG"]["UNITS"]["value"] = ["N", "N", "N", mu, mu, mu]
-        c["data"]["analogs"] = np.concatenate([f, moments], 1).T[None]
         hx, hy = PLATE_HALF_SIZE_M
         half = np.array([[hx, hy, 0], [-hx, hy, 0], [-hx, -hy, 0], [hx, -hy, 0]])
-        fp = c["parameters"]["FORCE_PLATFORM"]
-        fp["USED"]["value"] = [1]
-        fp["TYPE"]["value"] = [2]
-        fp["ZERO"]["value"] = [1, 0]
-        fp["CORNERS"]["value"] = ((trial.plate_centre + half) @ M.T * scale).T[:, :, None]
-        fp["ORIGIN"]["value"] = np.zeros((3, 1))
-        fp["CHANNEL"]["value"] = np.arange(1, 7).reshape(6, 1)
-    for t, side, label in trial.events:
-        c.add_event(time=[0, float(t)], context=side, label=label)
-    c.write(str(path))
-    return Path(path)
+        mu = "Nmm" if units == "mm" else "Nm"
+        analogs = C3dAnalogs(rate=ANALOG_RATE, labels=["Fx1", "Fy1", "Fz1", "Mx1", "My1", "Mz1"],
+                             values=np.concatenate([f, moments], 1).T,
+                             units=["N", "N", "N", mu, mu, mu],
+                             plate_corners=[(trial.plate_centre + half) @ M.T * scale])
+    return c3d.write_c3d(path, RATE, points, units=units,
+                         point_params={"Y_SCREEN": [f"+{up.upper()}"]} if y_screen else None,
+                         analogs=analogs,
+                         events=[c3d.C3dEvent(t, side, label) for t, side, label in trial.events],
+                         params={"PROCESSING": processing})
