@@ -7,6 +7,7 @@ from __future__ import annotations
 import logging
 import tempfile
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -118,62 +119,6 @@ def _fail(claim: Claim, message: str, tracker: RunTracker | None) -> None:
         runs.fail(db, claim, message, tracker.timings if tracker else None)
 
 
-def execute(run_id: int) -> Report:
-    """Process one run to an end state. Raises TransientFailure (run requeued) for errors
-    worth a retry; everything else ends as a failed run with a readable error."""
-    from services import pipeline
-    from services.sensors.format import SessionInvalid
-
-    s = get_settings()
-    try:
-        got = claim_when_free(run_id)
-    except TRANSIENT as e:
-        raise TransientFailure(e) from e
-    if got is None:
-        return Report(run_id, "skipped", "finished, cancelled or gone")
-    if isinstance(got, Busy):
-        return Report(run_id, "busy", f"held by {got.worker_host}")
-    if isinstance(got, HandedOff):  # stored already (a redelivery): make sure it is queued
-        return _dispatch(run_id, got.stage)
-    claim = got
-    tracker: RunTracker | None = None
-    try:
-        with RunTracker(claim, s.heartbeat_s) as tracker:  # heartbeats until stored
-            with open_blob_store().local_path(claim.blob_key, suffix=f".{claim.format}") as path:
-                result = pipeline.process(path, on_progress=tracker.progress,
-                                          cancelled=tracker.cancelled)
-            if not _store(claim, result):
-                return Report(run_id, "cancelled", "no longer this worker's run")
-        return _dispatch(run_id, RENDER_STAGE, claim.budget_s)
-    except TransientFailure:  # queueing the render stage failed: retried, then re-dispatched
-        raise
-    except pipeline.PipelineCancelled:
-        return Report(run_id, "cancelled")
-    except SessionInvalid as e:
-        _fail(claim, "the session cannot be processed: " + "; ".join(
-            f"{p.field}: {p.problem}" for p in e.problems), tracker)
-        return Report(run_id, "failed", "invalid session")
-    except TRANSIENT as e:
-        log.warning("run %s: transient error, will retry", run_id, exc_info=True)
-        try:
-            with transaction() as db:
-                runs.release(db, claim, f"retrying after a transient error: {e}")
-        except TRANSIENT:
-            pass  # the next claim by this process takes the run over
-        raise TransientFailure(e) from e
-    except SoftTimeLimitExceeded as e:
-        stage = tracker.stage if tracker else None
-        _fail(claim, f"stopped: processing exceeded its time limit of {claim.budget_s:.0f} s"
-              + (f" in stage {stage}" if stage else ""), tracker)
-        return Report(run_id, "failed", str(e))
-    except Exception as e:
-        log.exception("run %s failed", run_id)
-        stage = tracker.stage if tracker else None
-        _fail(claim, f"processing failed{f' in stage {stage}' if stage else ''}: "
-              f"{type(e).__name__}: {e}", tracker)
-        return Report(run_id, "failed", f"{type(e).__name__}: {e}")
-
-
 def _dispatch(run_id: int, stage: str, budget_s: float | None = None) -> Report:
     """Send a handed-off run to its stage's queue (a duplicate is harmless: the second task
     finds the run taken or finished)."""
@@ -224,48 +169,116 @@ def _render(claim: Claim, tracker: RunTracker) -> bool:
     return done
 
 
-def execute_render(run_id: int) -> Report:
-    """Run the render stage of a handed-off run to an end state (as `execute` does)."""
+@dataclass(frozen=True)
+class _Queue:
+    """What one queue's task does with a run it claimed; `run` drives both queues."""
+
+    stage: str | None  # the stage the task claims (None: a queued run, for processing)
+    work: Callable[[Claim, RunTracker], bool]  # stores its results; False: not ours any more
+    then: Callable[[Claim], Report]  # after the work was stored
+    gone: str  # the detail of a skipped run
+    transient_log: str
+    failed_log: str
+    tidy: Callable[[int], None] | None = None  # after a cancel or a skip
+
+
+def _process(claim: Claim, tracker: RunTracker) -> bool:
     from services import pipeline
 
-    s = get_settings()
+    with open_blob_store().local_path(claim.blob_key, suffix=f".{claim.format}") as path:
+        result = pipeline.process(path, on_progress=tracker.progress,
+                                  cancelled=tracker.cancelled)
+    return _store(claim, result)
+
+
+def _tidy(q: _Queue, run_id: int) -> None:
+    if q.tidy is not None:
+        q.tidy(run_id)
+
+
+def _claimed(run_id: int, q: _Queue) -> Claim | Report:
+    """The claim, or the report for a run this task does not work."""
     try:
-        got = claim_when_free(run_id, stage=RENDER_STAGE)
+        got = claim_when_free(run_id, stage=q.stage)
     except TRANSIENT as e:
         raise TransientFailure(e) from e
     if got is None:
-        _discard_if_cancelled(run_id)
-        return Report(run_id, "skipped", "finished, cancelled, gone or not at the render stage")
+        _tidy(q, run_id)
+        return Report(run_id, "skipped", q.gone)
+    if isinstance(got, HandedOff) and q.stage is None:  # stored already (a redelivery)
+        return _dispatch(run_id, got.stage)  # make sure it is queued
     if isinstance(got, Busy | HandedOff):
         return Report(run_id, "busy", f"held by {getattr(got, 'worker_host', None)}")
-    claim = got
+    return got
+
+
+def _run(run_id: int, q: _Queue) -> Report:
+    """Claim the run and work it to an end state. Raises TransientFailure (run requeued) for
+    errors worth a retry; everything else ends as a failed run with a readable error."""
+    from services import pipeline
+    from services.sensors.format import SessionInvalid
+
+    claim = _claimed(run_id, q)
+    if isinstance(claim, Report):
+        return claim
     tracker: RunTracker | None = None
     try:
-        with RunTracker(claim, s.heartbeat_s) as tracker:
-            if not _render(claim, tracker):
-                _discard_if_cancelled(run_id)
+        with RunTracker(claim, get_settings().heartbeat_s) as tracker:  # heartbeats until stored
+            if not q.work(claim, tracker):
+                _tidy(q, run_id)
                 return Report(run_id, "cancelled", "no longer this worker's run")
-        return Report(run_id, "succeeded")
+        return q.then(claim)
+    except TransientFailure:  # queueing the next stage failed: retried, then re-dispatched
+        raise
     except pipeline.PipelineCancelled:
-        _discard_if_cancelled(run_id)
+        _tidy(q, run_id)
         return Report(run_id, "cancelled")
+    except SessionInvalid as e:
+        _fail(claim, "the session cannot be processed: " + "; ".join(
+            f"{p.field}: {p.problem}" for p in e.problems), tracker)
+        return Report(run_id, "failed", "invalid session")
     except TRANSIENT as e:
-        log.warning("run %s: transient error in rendering, will retry", run_id, exc_info=True)
+        log.warning(q.transient_log, run_id, exc_info=True)
         try:
             with transaction() as db:
                 runs.release(db, claim, f"retrying after a transient error: {e}")
         except TRANSIENT:
-            pass
+            pass  # the next claim by this process takes the run over
         raise TransientFailure(e) from e
     except SoftTimeLimitExceeded as e:
-        _fail(claim, f"stopped: processing exceeded its time limit of {claim.budget_s:.0f} s "
-              f"in stage {RENDER_STAGE}", tracker)
+        stage = q.stage or (tracker.stage if tracker else None)
+        _fail(claim, f"stopped: processing exceeded its time limit of {claim.budget_s:.0f} s"
+              + (f" in stage {stage}" if stage else ""), tracker)
         return Report(run_id, "failed", str(e))
     except Exception as e:
-        log.exception("run %s: rendering failed", run_id)
-        _fail(claim, f"processing failed in stage {RENDER_STAGE}: {type(e).__name__}: {e}",
-              tracker)
+        log.exception(q.failed_log, run_id)
+        stage = q.stage or (tracker.stage if tracker else None)
+        _fail(claim, f"processing failed{f' in stage {stage}' if stage else ''}: "
+              f"{type(e).__name__}: {e}", tracker)
         return Report(run_id, "failed", f"{type(e).__name__}: {e}")
+
+
+PROCESS = _Queue(
+    stage=None, work=_process,
+    then=lambda claim: _dispatch(claim.run_id, RENDER_STAGE, claim.budget_s),
+    gone="finished, cancelled or gone",
+    transient_log="run %s: transient error, will retry", failed_log="run %s failed")
+RENDER = _Queue(
+    stage=RENDER_STAGE, work=_render,
+    then=lambda claim: Report(claim.run_id, "succeeded"),
+    gone="finished, cancelled, gone or not at the render stage",
+    transient_log="run %s: transient error in rendering, will retry",
+    failed_log="run %s: rendering failed", tidy=_discard_if_cancelled)
+
+
+def execute(run_id: int) -> Report:
+    """Process one queued run, store its results and hand it to the render queue."""
+    return _run(run_id, PROCESS)
+
+
+def execute_render(run_id: int) -> Report:
+    """Run the render stage of a handed-off run to an end state (as `execute` does)."""
+    return _run(run_id, RENDER)
 
 
 def give_up(run_id: int, cause: str) -> None:
