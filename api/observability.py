@@ -20,15 +20,15 @@ from prometheus_client import (
 )
 from prometheus_client.core import GaugeMetricFamily
 from prometheus_client.registry import Collector
-from sqlalchemy import func, select
 from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
 from api.deps import principal
 from api.run_metrics import RunTimings
 from api.schemas import API
 from services.settings import get_settings
+from services.store import run_stats
 from services.store.db import reading
-from services.store.models import Run, RunStatus
+from services.store.models import RunStatus
 
 REGISTRY = CollectorRegistry()
 REQUESTS = Counter("grip_http_requests_total", "HTTP requests", ["method", "route", "status"],
@@ -49,12 +49,9 @@ class RunCollector(Collector):
 
     def collect(self) -> Iterator[GaugeMetricFamily]:
         g = GaugeMetricFamily("grip_runs", "runs by status", labels=["status"])
-        q = select(Run.status, func.count()).group_by(Run.status)
-        if self.organization_id is not None:
-            q = q.where(Run.organization_id == self.organization_id)
         try:
             with reading() as db:
-                counts = dict(db.execute(q).tuples().all())
+                counts = run_stats.status_counts(db, self.organization_id)
         except Exception:  # the database being down is /readyz's business
             return
         for s in RunStatus:

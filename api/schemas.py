@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from datetime import datetime
 from typing import Annotated, Any, Generic, TypeVar
 
@@ -35,6 +36,12 @@ class Page(BaseModel, Generic[T]):  # noqa: UP046 (Python 3.11)
     total: int
     limit: int
     offset: int
+
+    @classmethod
+    def of(cls, page: Any, item: Callable[[Any], T]) -> Page[T]:
+        """The response for a store page (services.store.pagination.Page), each row by item."""
+        return cls(items=[item(r) for r in page.items], total=page.total, limit=page.limit,
+                   offset=page.offset)
 
 
 class SubjectIn(BaseModel):

@@ -6,7 +6,6 @@ from datetime import timedelta
 from typing import Annotated
 
 from fastapi import APIRouter, Header, HTTPException, Request, Response, status
-from sqlalchemy import select
 
 from api import ratelimit
 from api.deps import KEY_CACHE, KEY_COOKIE, Admin, Caller
@@ -14,7 +13,7 @@ from api.schemas import API, ErrorOut, KeyIn, KeyOut, NewKeyOut, RowId, TokenIn,
 from services.settings import get_settings
 from services.store import accounts
 from services.store.db import reading, transaction
-from services.store.models import ApiKey, KeyKind, User, utcnow
+from services.store.models import ApiKey, User, utcnow
 
 router = APIRouter(tags=["auth"])
 
@@ -75,12 +74,10 @@ def me(who: Caller) -> UserOut:
 @router.get("/keys", response_model=list[KeyOut])
 def list_keys(who: Caller) -> list[KeyOut]:
     """API keys of the organization (admins) or the caller's own (clinicians)."""
-    q = select(ApiKey).where(ApiKey.organization_id == who.organization_id,
-                             ApiKey.kind == KeyKind.api_key.value).order_by(ApiKey.id)
-    if not who.is_admin:
-        q = q.where(ApiKey.user_id == who.user_id)
     with reading() as db:
-        return [KeyOut.model_validate(k, from_attributes=True) for k in db.scalars(q)]
+        keys = accounts.api_keys(db, who.organization_id,
+                                 None if who.is_admin else who.user_id)
+        return [KeyOut.model_validate(k, from_attributes=True) for k in keys]
 
 
 @router.post("/keys", response_model=NewKeyOut, status_code=201)
@@ -109,16 +106,15 @@ def revoke_key(who: Caller, key_id: RowId) -> KeyOut:
 @router.get("/users", response_model=list[UserOut])
 def list_users(who: Admin) -> list[UserOut]:
     with reading() as db:
-        rows = db.scalars(select(User).where(User.organization_id == who.organization_id)
-                          .order_by(User.id))
-        return [UserOut.model_validate(u, from_attributes=True) for u in rows]
+        return [UserOut.model_validate(u, from_attributes=True)
+                for u in accounts.users(db, who.organization_id)]
 
 
 @router.post("/users", response_model=UserOut, status_code=201)
 def create_user(who: Admin, body: UserIn) -> UserOut:
     """Add a user to the organization (with a password to sign in with, optionally)."""
     with transaction() as db:
-        if db.scalar(select(User.id).where(User.email == body.email.strip().lower())):
+        if accounts.email_taken(db, body.email):
             raise HTTPException(status.HTTP_409_CONFLICT, f"{body.email} already has an account")
         org = db.get(accounts.Organization, who.organization_id)
         try:

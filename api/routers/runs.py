@@ -11,7 +11,6 @@ import numpy as np
 from fastapi import APIRouter, Header, HTTPException, Query, Request, status
 from fastapi.concurrency import run_in_threadpool
 from fastapi.responses import Response, StreamingResponse
-from sqlalchemy import func, select
 
 from api.deps import Caller, owned
 from api.errors import Unprocessable
@@ -34,7 +33,7 @@ from services.store import frames, runs
 from services.store.accounts import Principal
 from services.store.blobs import open_blob_store
 from services.store.db import reading, transaction
-from services.store.models import Artifact, Run, RunMetrics, RunStatus, SessionRecord, Subject
+from services.store.models import Run, RunMetrics, RunStatus, SessionRecord, Subject
 
 router = APIRouter(tags=["runs"])
 MAX_FRAMES_PER_REQUEST = 3600
@@ -62,17 +61,10 @@ def list_runs(who: Caller,
               session_id: FilterId = None,
               limit: Annotated[int, Query(ge=1, le=200)] = 50,
               offset: Offset = 0) -> Page[RunOut]:
-    where = [Run.organization_id == who.organization_id]
-    if status_ is not None:
-        where.append(Run.status == status_)
-    if session_id is not None:
-        where.append(Run.session_id == session_id)
     with reading() as db:
-        total = db.scalar(select(func.count()).select_from(Run).where(*where)) or 0
-        rows = db.scalars(select(Run).where(*where).order_by(Run.id.desc())
-                          .limit(limit).offset(offset))
-        return Page[RunOut](items=[RunOut.of(r) for r in rows], total=total, limit=limit,
-                            offset=offset)
+        page = runs.list_runs(db, who.organization_id, status=status_, session_id=session_id,
+                              limit=limit, offset=offset)
+        return Page[RunOut].of(page, RunOut.of)
 
 
 @router.get("/runs/{run_id}", response_model=RunOut)
@@ -172,16 +164,14 @@ def run_metrics(who: Caller, run_id: RowId) -> MetricsOut:
 def run_artifacts(who: Caller, run_id: RowId) -> list[ArtifactOut]:
     run = _run(run_id, who)
     with reading() as db:
-        return [ArtifactOut.of(a) for a in db.scalars(
-            select(Artifact).where(Artifact.run_id == run.id).order_by(Artifact.id))]
+        return [ArtifactOut.of(a) for a in runs.artifacts(db, run.id)]
 
 
 def _artifact_response(who: Principal, run_id: int, name: str,
                        range_header: str | None) -> StreamingResponse:
     run = _run(run_id, who)
     with reading() as db:
-        art = db.scalar(select(Artifact).where(Artifact.run_id == run.id,
-                                               Artifact.name == name))
+        art = runs.artifact(db, run.id, name)
     if art is None:
         if run.status != RunStatus.succeeded.value:
             _succeeded(run)
@@ -210,8 +200,7 @@ async def run_export(who: Caller, run_id: RowId, fmt: str) -> Response:
                             f"no export format {fmt!r}; one of {', '.join(FORMATS)}")
     run = _succeeded(_run(run_id, who))
     with reading() as db:
-        art = db.scalar(select(Artifact).where(Artifact.run_id == run.id,
-                                               Artifact.name == RESULT_NAME))
+        art = runs.artifact(db, run.id, RESULT_NAME)
         session = db.get(SessionRecord, run.session_id)
         subject = db.get(Subject, session.subject_id) if session and session.subject_id else None
         body = {"height_m": subject.height_m, "mass_kg": subject.mass_kg} if subject else None

@@ -9,7 +9,6 @@ from typing import Any
 from fastapi import APIRouter, HTTPException, status
 from fastapi.concurrency import run_in_threadpool
 from pydantic import BaseModel, Field
-from sqlalchemy import select
 
 from api.deps import Caller
 from api.routers.runs import _run, _succeeded
@@ -17,9 +16,10 @@ from api.schemas import ErrorOut, RowId
 from services.analysis.series import frame_series
 from services.result import RESULT_NAME, Result
 from services.sensors.format import SessionInvalid, load_session
+from services.store import runs
 from services.store.blobs import open_blob_store
 from services.store.db import reading
-from services.store.models import Artifact, SessionRecord
+from services.store.models import SessionRecord
 
 router = APIRouter(tags=["runs"])
 Sides = dict[str, list[float | None]]
@@ -71,9 +71,8 @@ async def run_series(who: Caller, run_id: RowId) -> SeriesOut:
 
     def keys() -> tuple[str | None, SessionRecord | None]:
         with reading() as db:
-            art = db.scalar(select(Artifact.blob_key).where(Artifact.run_id == run.id,
-                                                            Artifact.name == RESULT_NAME))
-            return art, db.get(SessionRecord, run.session_id)
+            art = runs.artifact(db, run.id, RESULT_NAME)
+            return (art.blob_key if art else None), db.get(SessionRecord, run.session_id)
 
     result_key, record = await run_in_threadpool(keys)
     if result_key is None or record is None:

@@ -12,7 +12,6 @@ from typing import Annotated
 
 from fastapi import APIRouter, File, Form, Header, Query, Response, UploadFile
 from fastapi.responses import StreamingResponse
-from sqlalchemy import func, select
 from sqlalchemy.orm import Session
 
 from api.deps import Caller, owned
@@ -22,7 +21,7 @@ from api.ranges import blob_response
 from api.schemas import ErrorOut, FilterId, Offset, Page, RowId, RunOut, SessionOut, UploadOut
 from services.sensors.format import load_and_validate
 from services.settings import get_settings
-from services.store import runs, uploads
+from services.store import runs, sessions, uploads
 from services.store.blobs import open_blob_store
 from services.store.db import reading, transaction
 from services.store.models import Run, SessionRecord
@@ -144,26 +143,13 @@ def list_sessions(
     offset: Offset = 0,
 ) -> Page[SessionOut]:
     """The organization's sessions, newest first, filtered and paginated."""
-    where = [SessionRecord.organization_id == who.organization_id]
-    if subject_id is not None:
-        where.append(SessionRecord.subject_id == subject_id)
-    if format is not None:
-        where.append(SessionRecord.format == format)
-    if sha256 is not None:
-        where.append(SessionRecord.sha256 == sha256)
-    for col, lo, hi in ((SessionRecord.recorded_at, recorded_from, recorded_to),
-                        (SessionRecord.uploaded_at, uploaded_from, uploaded_to)):
-        if lo is not None:
-            where.append(col >= lo)
-        if hi is not None:
-            where.append(col < hi)
+    filters = sessions.SessionFilter(
+        subject_id=subject_id, format=format, sha256=sha256, recorded_from=recorded_from,
+        recorded_to=recorded_to, uploaded_from=uploaded_from, uploaded_to=uploaded_to)
     with reading() as db:
-        total = db.scalar(select(func.count()).select_from(SessionRecord).where(*where)) or 0
-        rows = db.scalars(select(SessionRecord).where(*where)
-                          .order_by(SessionRecord.uploaded_at.desc(), SessionRecord.id.desc())
-                          .limit(limit).offset(offset))
-        return Page[SessionOut](items=[SessionOut.of(r) for r in rows], total=total,
-                                limit=limit, offset=offset)
+        page = sessions.list_sessions(db, who.organization_id, filters, limit=limit,
+                                      offset=offset)
+        return Page[SessionOut].of(page, SessionOut.of)
 
 
 @router.get("/sessions/{session_id}", response_model=SessionOut)
@@ -187,8 +173,7 @@ def download_session(who: Caller, session_id: RowId,
 def session_runs(who: Caller, session_id: RowId) -> list[RunOut]:
     with reading() as db:
         owned(db, SessionRecord, session_id, who, "session")
-        return [RunOut.of(r) for r in db.scalars(
-            select(Run).where(Run.session_id == session_id).order_by(Run.id))]
+        return [RunOut.of(r) for r in sessions.runs_of(db, session_id)]
 
 
 @router.post("/sessions/{session_id}/runs", response_model=RunOut, status_code=201)

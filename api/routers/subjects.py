@@ -5,13 +5,13 @@ from __future__ import annotations
 from typing import Annotated
 
 from fastapi import APIRouter, HTTPException, Query, Response, status
-from sqlalchemy import func, select
 from sqlalchemy.exc import IntegrityError
 
 from api.deps import Caller, owned
 from api.schemas import Offset, Page, RowId, SubjectIn, SubjectOut, SubjectPatch
+from services.store import subjects
 from services.store.db import reading, transaction
-from services.store.models import SessionRecord, Subject
+from services.store.models import Subject
 
 router = APIRouter(tags=["subjects"])
 
@@ -36,15 +36,10 @@ def create_subject(who: Caller, body: SubjectIn) -> SubjectOut:
 def list_subjects(who: Caller, code: str | None = None,
                   limit: Annotated[int, Query(ge=1, le=200)] = 50,
                   offset: Offset = 0) -> Page[SubjectOut]:
-    where = [Subject.organization_id == who.organization_id]
-    if code is not None:
-        where.append(Subject.code == code)
     with reading() as db:
-        total = db.scalar(select(func.count()).select_from(Subject).where(*where)) or 0
-        rows = db.scalars(select(Subject).where(*where).order_by(Subject.id)
-                          .limit(limit).offset(offset))
-        return Page[SubjectOut](items=[SubjectOut.of(r) for r in rows], total=total,
-                                limit=limit, offset=offset)
+        page = subjects.list_subjects(db, who.organization_id, code=code, limit=limit,
+                                      offset=offset)
+        return Page[SubjectOut].of(page, SubjectOut.of)
 
 
 @router.get("/subjects/{subject_id}", response_model=SubjectOut)
@@ -72,8 +67,7 @@ def delete_subject(who: Caller, subject_id: RowId) -> Response:
     """Delete a subject that has no sessions (409 otherwise)."""
     with transaction() as db:
         row = owned(db, Subject, subject_id, who, "subject")
-        n = db.scalar(select(func.count()).select_from(SessionRecord)
-                      .where(SessionRecord.subject_id == row.id)) or 0
+        n = subjects.session_count(db, row.id)
         if n:
             raise HTTPException(status.HTTP_409_CONFLICT,
                                 f"subject {subject_id} has {n} session(s); delete those first")

@@ -114,3 +114,23 @@ def active_key_count(db: Session) -> int:
 
     return int(db.scalar(select(func.count()).select_from(ApiKey).where(
         ApiKey.revoked_at.is_(None), ApiKey.kind == KeyKind.api_key.value)) or 0)
+
+
+def api_keys(db: Session, organization_id: int, user_id: int | None = None) -> list[ApiKey]:
+    """The organization's API keys (only `user_id`'s when given), by id."""
+    q = select(ApiKey).where(ApiKey.organization_id == organization_id,
+                             ApiKey.kind == KeyKind.api_key.value).order_by(ApiKey.id)
+    if user_id is not None:
+        q = q.where(ApiKey.user_id == user_id)
+    return list(db.scalars(q))
+
+
+def users(db: Session, organization_id: int) -> list[User]:
+    """The organization's users, by id."""
+    return list(db.scalars(select(User).where(User.organization_id == organization_id)
+                           .order_by(User.id)))
+
+
+def email_taken(db: Session, email: str) -> bool:
+    """Whether an account has this e-mail address (compared lower-cased, trimmed)."""
+    return db.scalar(select(User.id).where(User.email == email.strip().lower())) is not None

@@ -45,3 +45,11 @@ def finished_between(db: Session, after: datetime, until: datetime) -> list[Fini
 def oldest_queued(db: Session) -> datetime | None:
     """When the longest-waiting queued run was queued (None: the queue is empty)."""
     return db.scalar(select(func.min(Run.created_at)).where(Run.status == RunStatus.queued.value))
+
+
+def status_counts(db: Session, organization_id: int | None = None) -> dict[str, int]:
+    """How many runs there are in each status (of one organization, or of all)."""
+    q = select(Run.status, func.count()).group_by(Run.status)
+    if organization_id is not None:
+        q = q.where(Run.organization_id == organization_id)
+    return dict(db.execute(q).tuples().all())

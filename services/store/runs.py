@@ -29,6 +29,7 @@ from services.store.models import (
     SessionRecord,
     utcnow,
 )
+from services.store.pagination import Page, paginate
 
 ACTIVE = (RunStatus.queued.value, RunStatus.running.value)
 MAX_ERROR_CHARS = 4000
@@ -108,6 +109,28 @@ class HandedOff:
 
     run_id: int
     stage: str
+
+
+def list_runs(db: Session, organization_id: int, *, status: str | None = None,
+              session_id: int | None = None, limit: int, offset: int) -> Page[Run]:
+    """The organization's runs, newest first, optionally of one status or session."""
+    where = [Run.organization_id == organization_id]
+    if status is not None:
+        where.append(Run.status == status)
+    if session_id is not None:
+        where.append(Run.session_id == session_id)
+    return paginate(db, Run, where, [Run.id.desc()], limit, offset)
+
+
+def artifacts(db: Session, run_id: int) -> list[Artifact]:
+    """The run's artifacts in the order they were stored."""
+    return list(db.scalars(select(Artifact).where(Artifact.run_id == run_id)
+                           .order_by(Artifact.id)))
+
+
+def artifact(db: Session, run_id: int, name: str) -> Artifact | None:
+    """The run's artifact `name` (None when it has none)."""
+    return db.scalar(select(Artifact).where(Artifact.run_id == run_id, Artifact.name == name))
 
 
 def _handed_off(run: Run) -> bool:
