@@ -100,12 +100,9 @@ class DynamicsNet:
         """The checkpoint at path; `balance` None: as it was trained. zero_residual gives plain
         PD tracking (no velocity lead; no balance feedforward unless `balance`); with `wbc`
         the whole-body QP base alone (the checkpoint's discriminator judges falls)."""
-        if not path.exists():
-            raise FileNotFoundError(f"DynamicsNet weights not found at {path}; run "
-                                    "`grip train dynamics` or check GRIP_WEIGHTS_DIR")
-        ck = torch.load(path, map_location="cpu", weights_only=False)
-        if ck.get("kind") != "dynamics":
-            raise ValueError(f"{path} is not a DynamicsNet checkpoint")
+        from services.weights.checkpoint import load_network
+
+        ck = load_network(path, "dynamics")
         c = ck["policy_config"]
         policy = ActorCritic(c["obs_dim"], c["act_dim"], tuple(c["hidden"]), c["init_log_std"],
                              c["max_residual"], c.get("map_dim", 0), c.get("map_features", 16))

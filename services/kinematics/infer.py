@@ -11,18 +11,14 @@ import torch
 from services.kinematics.features import KinematicEstimate, decode, session_features
 from services.kinematics.fusion import fuse_odometry
 from services.kinematics.model import KinematicsNet, stack_outputs
+from services.weights.checkpoint import load_network
 
 DEFAULT_FILE = "kinematics.pt"
 
 
 def load_model(path: Path) -> KinematicsNet:
     """A KinematicsNet in eval mode from a checkpoint written by `grip train kinematics`."""
-    if not path.exists():
-        raise FileNotFoundError(f"KinematicsNet weights not found at {path}; "
-                                "run `grip train kinematics` or check GRIP_WEIGHTS_DIR")
-    ck = torch.load(path, map_location="cpu", weights_only=False)
-    if ck.get("kind") != "kinematics":
-        raise ValueError(f"{path} is not a KinematicsNet checkpoint")
+    ck = load_network(path, "kinematics")
     model = KinematicsNet(**ck["config"])
     model.load_state_dict(ck["state_dict"])
     model.mask_insoles = bool(ck.get("mask_insoles", False))

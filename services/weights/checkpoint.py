@@ -1,4 +1,5 @@
-"""Training checkpoints: atomic saves and the resume check shared by the trainers."""
+"""Network files: loading a shipped one (the check of its kind), atomic saves and the resume
+check shared by the trainers."""
 
 from __future__ import annotations
 
@@ -9,6 +10,23 @@ from typing import Any
 import torch
 
 from services.atomic import atomic_write
+
+# a network file's `kind` -> the network's name and the command that makes the file
+NETWORKS = {"kinematics": ("KinematicsNet", "grip train kinematics"),
+            "dynamics": ("DynamicsNet", "grip train dynamics")}
+
+
+def load_network(path: Path, kind: str) -> dict[str, Any]:
+    """The contents of a network file written by `grip train <kind>` (on the CPU); a missing
+    file or one of another kind is an error that says so."""
+    net, command = NETWORKS[kind]
+    if not path.exists():
+        raise FileNotFoundError(f"{net} weights not found at {path}; run `{command}` or check "
+                                "GRIP_WEIGHTS_DIR")
+    ck = torch.load(path, map_location="cpu", weights_only=False)
+    if not isinstance(ck, dict) or ck.get("kind") != kind:
+        raise ValueError(f"{path} is not a {net} checkpoint")
+    return ck
 
 
 def save_atomic(obj: Any, path: Path) -> None:

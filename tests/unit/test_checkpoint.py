@@ -1,10 +1,11 @@
-"""The resume check of training checkpoints (services.weights.checkpoint.check_resumable)."""
+"""Network files (services.weights.checkpoint): loading a shipped one, the resume check."""
 
 from pathlib import Path
 
 import pytest
+import torch
 
-from services.weights.checkpoint import check_resumable
+from services.weights.checkpoint import check_resumable, load_network
 
 CKPT = Path("run.ckpt")
 
@@ -26,3 +27,16 @@ def test_a_setting_added_since_takes_its_legacy_value() -> None:
     # a checkpoint that has the key keeps its own value
     check_resumable({"lr": 1e-4, "anchor_xy": True}, {"lr": 1e-4, "anchor_xy": True}, (), CKPT,
                     legacy)
+
+
+def test_load_network_checks_the_file_and_its_kind(tmp_path: Path) -> None:
+    with pytest.raises(FileNotFoundError, match="grip train dynamics"):
+        load_network(tmp_path / "none.pt", "dynamics")
+    path = tmp_path / "k.pt"
+    torch.save({"kind": "kinematics", "config": {}}, path)
+    assert load_network(path, "kinematics")["config"] == {}
+    with pytest.raises(ValueError, match="is not a DynamicsNet checkpoint"):
+        load_network(path, "dynamics")
+    torch.save([1, 2], path)
+    with pytest.raises(ValueError, match="is not a KinematicsNet checkpoint"):
+        load_network(path, "kinematics")
