@@ -19,7 +19,7 @@ from typing import Any
 
 import numpy as np
 
-from services.result import Result
+from services.result import Result, SubjectSize
 
 Progress = Callable[[str, float], None]
 StageProgress = Callable[[float], None]
@@ -108,7 +108,8 @@ def _dynamics(ctx: Context, progress: StageProgress) -> None:
 def _analysis(ctx: Context, progress: StageProgress) -> None:
     from services.analysis.gait import analyse
 
-    ctx.metrics["gait"] = analyse(ctx.arrays, ctx.session.meta.subject)
+    s = ctx.session.meta.subject
+    ctx.metrics["gait"] = analyse(ctx.arrays, SubjectSize(s.height_m, s.mass_kg))
     # the quality notes: the kinematic estimate's (how far the walking speed is measured) first
     ctx.metrics["gait"]["notes"][:0] = ctx.metrics.get("kinematics", {}).get("notes", [])
 

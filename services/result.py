@@ -27,6 +27,35 @@ REQUIRED = ("fps", "root_pos", "joint_quat", "joint_pos")
 SCALARS = ("fps", "subject_height_m", "subject_mass_kg")
 
 
+@dataclass(frozen=True)
+class SubjectSize:
+    """The subject as the results need it (gait analysis, exports, reports): height and mass,
+    each None where unknown. Without the height the exports estimate it from the joints;
+    joint moments and GRF in % body weight need the mass."""
+
+    height_m: float | None = None
+    mass_kg: float | None = None
+
+    def __post_init__(self) -> None:
+        for name in ("height_m", "mass_kg"):
+            v = getattr(self, name)
+            if v is None:
+                continue
+            if not (isinstance(v, int | float | np.number) and np.isfinite(v) and v > 0):
+                raise ValueError(f"subject {name}={v!r} must be a positive number or None")
+            object.__setattr__(self, name, float(v))
+
+    @classmethod
+    def given(cls, subject: SubjectSize | None) -> SubjectSize:
+        """`subject` itself, or an unknown one for None; anything else is a TypeError (the
+        output side takes this one type, not mappings or other objects)."""
+        if subject is None:
+            return cls()
+        if not isinstance(subject, SubjectSize):
+            raise TypeError(f"subject must be a SubjectSize or None, not {type(subject).__name__}")
+        return subject
+
+
 class ResultInvalid(ValueError):  # noqa: N818 (the name is the contract, as SessionInvalid)
     """A RESULT that is missing arrays, not numeric or not one row per frame."""
 
@@ -84,6 +113,11 @@ class Result(Mapping[str, np.ndarray]):
     @property
     def mass_kg(self) -> float | None:
         return None if self.subject_mass_kg is None else float(np.ravel(self.subject_mass_kg)[0])
+
+    @property
+    def subject(self) -> SubjectSize:
+        """The subject's height and mass the RESULT carries (each None when absent)."""
+        return SubjectSize(self.height_m, self.mass_kg)
 
     def frames(self) -> dict[str, np.ndarray]:
         """The per-frame arrays present, as contiguous float32 (what the store keeps)."""

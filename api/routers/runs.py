@@ -27,7 +27,7 @@ from api.schemas import (
     RunOut,
 )
 from services.analysis.exports import FORMATS, MEDIA_TYPES, export
-from services.result import RESULT_NAME, Result
+from services.result import RESULT_NAME, Result, SubjectSize
 from services.settings import get_settings
 from services.store import frames, runs
 from services.store.accounts import Principal
@@ -203,13 +203,13 @@ async def run_export(who: Caller, run_id: RowId, fmt: str) -> Response:
         art = runs.artifact(db, run.id, RESULT_NAME)
         session = db.get(SessionRecord, run.session_id)
         subject = db.get(Subject, session.subject_id) if session and session.subject_id else None
-        body = {"height_m": subject.height_m, "mass_kg": subject.mass_kg} if subject else None
+        size = SubjectSize(subject.height_m, subject.mass_kg) if subject else None
     if art is None:
         raise HTTPException(status.HTTP_404_NOT_FOUND, f"run {run_id} has no result archive")
 
     def build() -> bytes:
         arrays = Result.load(open_blob_store().read_bytes(art.blob_key))
-        return export(arrays, fmt.lower(), body, name=f"run-{run.id}")
+        return export(arrays, fmt.lower(), size, name=f"run-{run.id}")
 
     data = await run_in_threadpool(build)
     return Response(data, media_type=MEDIA_TYPES[fmt.lower()], headers={

@@ -33,6 +33,7 @@ from services.analysis.gait import estimate_height_m
 from services.body import rotations as rot
 from services.body.skeleton import FOOT_JOINTS, JOINT_NAMES, NUM_JOINTS
 from services.formats.c3d import C3dAnalogs, C3dEvent, write_c3d
+from services.result import SubjectSize
 from services.signals import lowpass
 
 FORMATS = ("c3d", "trc", "mot", "bvh", "csv")
@@ -60,15 +61,9 @@ def _arrays(arrays: Mapping[str, Any]) -> dict[str, np.ndarray]:
     return a
 
 
-def _subject(subject: Any, a: dict[str, np.ndarray]) -> tuple[float, float | None]:
-    def get(key: str) -> float | None:
-        if subject is None:
-            return None
-        v = subject.get(key) if isinstance(subject, Mapping) else getattr(subject, key, None)
-        return None if v is None else float(v)
-
-    height = get("height_m") or estimate_height_m(a["joint_pos"])
-    return height, get("mass_kg")
+def _subject(subject: SubjectSize | None, a: dict[str, np.ndarray]) -> tuple[float, float | None]:
+    size = SubjectSize.given(subject)
+    return size.height_m or estimate_height_m(a["joint_pos"]), size.mass_kg
 
 
 def progression_heading(root_pos: np.ndarray, pelvis_quat: np.ndarray, fps: float) -> np.ndarray:
@@ -244,12 +239,12 @@ def _csv(a: dict[str, np.ndarray], fps: float) -> str:
     return buf.getvalue()
 
 
-def export(arrays: Mapping[str, Any], fmt: str, subject: Any = None,
+def export(arrays: Mapping[str, Any], fmt: str, subject: SubjectSize | None = None,
            name: str = "grip") -> bytes:
     """The run's arrays in format `fmt` (one of FORMATS), as the file's bytes.
 
-    subject: mapping or object with height_m / mass_kg (height estimated from the joint
-    positions when absent; moments need the mass)."""
+    subject: height and mass (the height estimated from the joint positions when absent;
+    moments need the mass)."""
     fmt = fmt.lower().lstrip(".")
     if fmt not in FORMATS:
         raise ValueError(f"format {fmt!r} is not one of {', '.join(FORMATS)}")

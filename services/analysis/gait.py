@@ -46,6 +46,7 @@ from services.body.skeleton import (
     REST_OFFSETS,
     TEMPLATE_HEIGHT_M,
 )
+from services.result import SubjectSize
 from services.signals import GRAVITY, contact_runs
 
 CYCLE_SAMPLES = 101
@@ -93,13 +94,6 @@ def estimate_height_m(joint_pos: np.ndarray) -> float:
             bone = np.linalg.norm(p[:, j] - p[:, PARENTS[j]], axis=-1)
             ratios.append(float(np.nanmedian(bone)) / rest)
     return float(np.nanmedian(ratios) * TEMPLATE_HEIGHT_M)
-
-
-def _subject_value(subject: Any, key: str) -> float | None:
-    if subject is None:
-        return None
-    v = subject.get(key) if isinstance(subject, Mapping) else getattr(subject, key, None)
-    return None if v is None else float(v)
 
 
 def _check(arrays: Mapping[str, Any]) -> dict[str, np.ndarray]:
@@ -314,18 +308,18 @@ def _curves(a: dict[str, np.ndarray], fps: float, strides: list[Stride],
     return curves, moments, grf
 
 
-def analyse(arrays: Mapping[str, Any], subject: Any = None) -> dict[str, Any]:
+def analyse(arrays: Mapping[str, Any], subject: SubjectSize | None = None) -> dict[str, Any]:
     """Gait analysis of a run (see the module doc); JSON-able.
 
-    subject: a mapping or object with height_m and mass_kg (None or missing mass: moments and
-    GRF are not normalised and are left out). Top-level keys: speed_mps, cadence_spm,
+    subject: height and mass (None or no mass: moments and GRF are not normalised and are left
+    out). Top-level keys: speed_mps, cadence_spm,
     stride_length_m, … (both sides), left / right (per side, with sd), symmetry_index_pct,
     events, curves (angles), moments, grf_pct_bw, conventions, notes.
     """
     a = _check(arrays)
     fps = float(a["fps"].reshape(-1)[0])
-    mass = _subject_value(subject, "mass_kg")
-    height = _subject_value(subject, "height_m")
+    size = SubjectSize.given(subject)
+    mass, height = size.mass_kg, size.height_m
     contact = clean_contact(a["contact"], fps)
     ev = detect_events(a["contact"], fps)
     strides = _strides(a, fps, ev, contact)

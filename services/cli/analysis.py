@@ -9,26 +9,20 @@ from typing import Any
 
 import typer
 
-from services.result import Result
+from services.result import Result, SubjectSize
 
 
 def _subject(arrays: Result, session: Path | None, height: float | None,
-             mass: float | None) -> dict[str, Any]:
-    """Subject from the options, else the session file, else arrays the RESULT may carry."""
-    subj: dict[str, Any] = {}
+             mass: float | None) -> SubjectSize:
+    """Subject from the options, else the session file, else what the RESULT carries."""
+    known = arrays.subject
     if session is not None:
         from services.sensors.format import read_session
 
         s = read_session(session).meta.subject
-        subj = {"height_m": s.height_m, "mass_kg": s.mass_kg}
-    for key, value in (("height_m", arrays.height_m), ("mass_kg", arrays.mass_kg)):
-        if key not in subj and value is not None:
-            subj[key] = value
-    if height is not None:
-        subj["height_m"] = height
-    if mass is not None:
-        subj["mass_kg"] = mass
-    return subj
+        known = SubjectSize(s.height_m, s.mass_kg)
+    return SubjectSize(height if height is not None else known.height_m,
+                       mass if mass is not None else known.mass_kg)
 
 
 def _fail(message: str) -> typer.Exit:

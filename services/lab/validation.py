@@ -44,7 +44,7 @@ from services.analysis import clinical_angles as ca
 from services.analysis.events import SIDES, detect_events, match_events
 from services.analysis.gait import analyse
 from services.analysis.metrics import align_xy
-from services.result import Result
+from services.result import Result, SubjectSize
 from services.sensors.format import SESSION_ARRAYS, Session, write_session
 from services.signals import GRAVITY, contact_runs, lowpass
 
@@ -229,7 +229,7 @@ def score(session: Session, pred: dict[str, np.ndarray]) -> dict[str, Any]:
     """Scores of the platform's arrays `pred` against a lab session's truth."""
     t = session.truth
     fps = session.fps
-    subject = session.meta.subject
+    subject = SubjectSize(session.meta.subject.height_m, session.meta.subject.mass_kg)
     T = min(len(pred["root_pos"]), len(t["truth_root_pos"]))
     out: dict[str, Any] = {"frames": T, "duration_s": round(T / fps, 2)}
     root = np.asarray(pred["root_pos"][:T], float)

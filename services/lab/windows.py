@@ -36,6 +36,7 @@ import numpy as np
 
 from services.analysis.gait import analyse
 from services.body.skeleton import FOOT_JOINTS, Skeleton
+from services.result import SubjectSize
 from services.sensors.format import SESSION_ARRAYS, Session
 
 WINDOW_SEED = 17
@@ -121,7 +122,7 @@ def gait_errors(session: Session, pred: dict[str, np.ndarray]) -> dict[str, floa
     """Speed, cadence, stride-length and path-speed errors (%) of `pred` on a window with
     pelvis truth (lab or synthetic)."""
     t = session.truth
-    subject = session.meta.subject
+    subject = SubjectSize(session.meta.subject.height_m, session.meta.subject.mass_kg)
     truth = {"fps": np.array(session.fps), "root_pos": t["truth_root_pos"],
              "joint_quat": t["truth_joint_quat"], "joint_pos": t["truth_joint_pos"],
              "contact": t["truth_contact"]}

@@ -27,7 +27,7 @@ RULES: dict[str, set[str]] = {
     "result": {"atomic"},
     "motion": _BASE,
     "sensors": _BASE | {"motion"},
-    "analysis": _BASE | {"motion", "formats", "sensors"},
+    "analysis": _BASE | {"motion", "formats", "sensors", "result"},
     "kinematics": _BASE | {"sensors", "analysis", "weights"},
     "dynamics": _BASE | {"motion", "sensors", "analysis", "kinematics", "weights"},
     "render": _BASE | {"motion", "result"},

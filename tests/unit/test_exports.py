@@ -23,15 +23,16 @@ from services.formats.opensim import read_mot, read_trc
 from services.motion.activities import Stand, Walk
 from services.motion.gait_params import GaitParams, Subject
 from services.motion.procedural import generate
+from services.result import SubjectSize
 
 FPS = 60.0
-SUBJECT = {"height_m": 1.68, "mass_kg": 64.0}
+SUBJECT = SubjectSize(height_m=1.68, mass_kg=64.0)
 
 
 @pytest.fixture(scope="module")
 def run() -> dict[str, np.ndarray]:
     m = generate([Stand(0.5), Walk(6, GaitParams(speed=1.1)), Stand(0.5)],
-                 Subject(SUBJECT["height_m"], SUBJECT["mass_kg"]), FPS, heading=0.4)
+                 Subject(SUBJECT.height_m, SUBJECT.mass_kg), FPS, heading=0.4)
     pos, _ = m.global_pose()
     T = m.num_frames
     rng = np.random.default_rng(4)
@@ -136,7 +137,7 @@ def test_mot_angles_and_six_column_grf(run, tmp_path):
 def test_bvh_round_trip(run, tmp_path):
     path = tmp_path / "run.bvh"
     path.write_bytes(export(run, "bvh", SUBJECT))
-    m = read_bvh(path, height_m=SUBJECT["height_m"], fps=FPS)
+    m = read_bvh(path, height_m=SUBJECT.height_m, fps=FPS)
     pos, _ = m.global_pose()
     assert pos.shape == run["joint_pos"].shape
     assert np.abs(pos - run["joint_pos"]).max() < 2e-3

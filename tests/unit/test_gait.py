@@ -21,9 +21,11 @@ from services.cli.analysis import register
 from services.motion.activities import Stand, Walk
 from services.motion.gait_params import GaitParams, Pathology, Subject, resolve_gait
 from services.motion.procedural import generate
+from services.result import SubjectSize
 
 FPS = 60.0
 SUBJECT = Subject(1.75, 72.0)
+SIZE = SubjectSize(SUBJECT.height_m, SUBJECT.mass_kg)
 GAIT = GaitParams(speed=1.25, cadence=110.0, step_width=0.12)
 
 
@@ -42,7 +44,7 @@ def walk() -> dict[str, np.ndarray]:
 
 @pytest.fixture(scope="module")
 def result(walk) -> dict:
-    return analyse(walk, {"height_m": SUBJECT.height_m, "mass_kg": SUBJECT.mass_kg})
+    return analyse(walk, SIZE)
 
 
 def test_spatiotemporal_parameters_match_the_procedural_gait(result):
@@ -77,7 +79,7 @@ def test_gait_initiation_and_termination_are_left_out(result):
 def test_antalgic_gait_shows_in_the_symmetry_indices():
     gait = GaitParams(speed=1.1, cadence=105.0, pathology=Pathology("antalgic", 0, 1.0))
     r = analyse(_arrays(generate([Stand(1.0), Walk(16, gait), Stand(1.0)], SUBJECT, FPS)),
-                {"mass_kg": 72.0})
+                SubjectSize(mass_kg=72.0))
     # the painful (left) side: shorter stance; the step onto it takes 1.15 / 0.85 as long
     assert r["left"]["stance_pct"] < r["right"]["stance_pct"] - 8
     assert r["symmetry_index_pct"]["step_time_s"] == pytest.approx(30.0, abs=3.0)
@@ -184,12 +186,12 @@ def test_moments_curves_from_torques(walk):
     T = walk["root_pos"].shape[0]
     torque = np.zeros((T, NUM_JOINTS - 1, 3))
     torque[:, 4 - 1, 1] = -35.0  # a constant left knee extensor moment of 0.5 N·m/kg
-    r = analyse({**walk, "torque": torque, "source": np.zeros(T)}, {"mass_kg": 70.0})
+    r = analyse({**walk, "torque": torque, "source": np.zeros(T)}, SubjectSize(mass_kg=70.0))
     left = np.array(r["moments"]["knee"]["extension"]["left"]["mean"])
     assert r["moments"]["knee"]["extension"]["left"]["n"] >= 4
     assert np.allclose(left, 0.5, atol=0.05)
     recovered = np.ones(T)
-    assert analyse({**walk, "torque": torque, "source": recovered}, {"mass_kg": 70.0})[
+    assert analyse({**walk, "torque": torque, "source": recovered}, SubjectSize(mass_kg=70.0))[
         "moments"]["knee"]["extension"]["left"]["n"] == 0
     assert not any("fell" in n for n in r["notes"])  # all simulated: nothing to say
 
@@ -199,7 +201,7 @@ def test_recovered_frames_are_named_in_the_notes(walk):
     source = np.zeros(T)
     source[:40] = 1.0  # from the first frame
     source[100:130] = 1.0
-    notes = analyse({**walk, "source": source}, SUBJECT)["notes"]
+    notes = analyse({**walk, "source": source}, SIZE)["notes"]
     want = f"recovered in 2 stretch(es): {100 * 70 / T:.0f} % of the frames"
     assert any(want in n for n in notes), notes
     assert recovered_stretches(source) == 2 and recovered_stretches(np.zeros(T)) == 0

@@ -21,6 +21,7 @@ from services.cli.analysis import register
 from services.lab import control as lc
 from services.lab.validation import event_errors, import_fidelity, realdata_dir
 from services.motion.procedural import generate
+from services.result import SubjectSize
 from services.sensors import synth
 from services.sensors.format import load_and_validate, validate, write_session
 
@@ -231,7 +232,8 @@ def test_real_treadmill_becomes_overground():
     t = s.truth
     g = analyse({"fps": 60.0, "root_pos": t["truth_root_pos"],
                  "joint_quat": t["truth_joint_quat"], "joint_pos": t["truth_joint_pos"],
-                 "contact": t["truth_contact"]}, s.meta.subject)
+                 "contact": t["truth_contact"]},
+                SubjectSize(s.meta.subject.height_m, s.meta.subject.mass_kg))
     assert g["speed_mps"] == pytest.approx(belt, rel=0.05)
     assert sum(g["n_strides"].values()) >= 15
     fid = import_fidelity(s)

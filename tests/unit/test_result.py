@@ -5,7 +5,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from services.result import FRAME_FIELDS, RESULT_NAME, Result, ResultInvalid
+from services.result import FRAME_FIELDS, RESULT_NAME, Result, ResultInvalid, SubjectSize
 
 
 def _arrays(T: int = 5) -> dict[str, np.ndarray]:
@@ -60,3 +60,17 @@ def test_load_names_the_file_it_refuses(tmp_path: Path) -> None:
     np.savez(bare, fps=np.array(60.0))
     with pytest.raises(ResultInvalid, match=f"{bare}: lacks the RESULT arrays root_pos"):
         Result.load(bare)
+
+
+def test_the_subject_is_one_typed_object() -> None:
+    a = Result.from_arrays({**_arrays(), "subject_height_m": np.array(1.7)})
+    assert a.subject == SubjectSize(height_m=1.7, mass_kg=70.0)
+    assert Result.from_arrays({k: v for k, v in _arrays().items() if k != "subject_mass_kg"}
+                              ).subject == SubjectSize()
+    assert SubjectSize(1.7, np.float32(70)).mass_kg == 70.0
+    for bad in ({"height_m": 0.0}, {"mass_kg": float("nan")}, {"height_m": "1.7"}):
+        with pytest.raises(ValueError, match="must be a positive number or None"):
+            SubjectSize(**bad)
+    assert SubjectSize.given(None) == SubjectSize()
+    with pytest.raises(TypeError, match="must be a SubjectSize or None, not dict"):
+        SubjectSize.given({"height_m": 1.7, "mass_kg": 70.0})

@@ -18,6 +18,7 @@ from services.lab.validation import realdata_dir
 from services.motion.activities import Stand, Walk
 from services.motion.gait_params import GaitParams, Subject, resolve_gait
 from services.motion.procedural import generate
+from services.result import SubjectSize
 
 SUBJECT = Subject(1.75, 72.0)
 GAIT = GaitParams(speed=1.25, cadence=110.0, step_width=0.12)
@@ -41,7 +42,7 @@ def short() -> dict[str, np.ndarray]:
 
 
 def test_no_stride_but_speed_cadence_and_steps(short):
-    r = analyse(short, {"height_m": SUBJECT.height_m, "mass_kg": SUBJECT.mass_kg})
+    r = analyse(short, SubjectSize(SUBJECT.height_m, SUBJECT.mass_kg))
     cyc = resolve_gait(GAIT, SUBJECT)
     assert r["n_strides"] == {"left": 0, "right": 0}
     assert r["speed_mps"] == pytest.approx(GAIT.speed, rel=0.02)
@@ -89,8 +90,9 @@ def test_a_real_lab_trial_cut_short_agrees_with_its_strides():
     full = {"fps": np.array(60.0), "root_pos": t["truth_root_pos"],
             "joint_quat": t["truth_joint_quat"], "joint_pos": t["truth_joint_pos"],
             "contact": t["truth_contact"]}
-    whole = analyse(full, s.meta.subject)
-    cut = analyse({k: v if k == "fps" else v[:72] for k, v in full.items()}, s.meta.subject)
+    size = SubjectSize(s.meta.subject.height_m, s.meta.subject.mass_kg)
+    whole = analyse(full, size)
+    cut = analyse({k: v if k == "fps" else v[:72] for k, v in full.items()}, size)
     assert sum(whole["n_strides"].values()) >= 2 and sum(cut["n_strides"].values()) == 0
     assert cut["speed_mps"] == pytest.approx(whole["speed_mps"], rel=0.12)
     assert cut["cadence_spm"] == pytest.approx(whole["cadence_spm"], rel=0.06)
