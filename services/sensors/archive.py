@@ -12,7 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
-from services.sensors.validation import Problem
+from services.sensors.schema import Problem
 
 MAX_MEMBERS = 64  # the format has at most 9 arrays; synthetic files add a few truth_* ones
 MAX_META_BYTES = 64 * 1024  # the metadata JSON (subject, devices, notes)

@@ -23,8 +23,8 @@ from tqdm import tqdm
 
 from services.sensors.format import write_session
 from services.sensors.noise import NoiseModel
+from services.sensors.schema import MAX_DURATION_S, MIN_DURATION_S
 from services.sensors.synth import motion_to_session
-from services.sensors.validation import MAX_DURATION_S, MIN_DURATION_S
 
 SYNTH_VERSION = "1"
 FPS = 60.0

@@ -11,7 +11,7 @@ import numpy as np
 
 from services.body import rotations as rot
 from services.sensors.format import Session
-from services.sensors.validation import INSOLE_NAMES, SENSOR_NAMES, SessionMeta, Subject
+from services.sensors.schema import INSOLE_NAMES, SENSOR_NAMES, SessionMeta, Subject
 from services.signals import GRAVITY
 
 STANDING_COP_X_M = 0.04  # quiet stance: CoP a little ahead of the ankle joint

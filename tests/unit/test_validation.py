@@ -8,14 +8,8 @@ import pytest
 
 from services.body.skeleton import SENSOR_NAMES as SKELETON_SENSORS
 from services.sensors.example import standing_session
-from services.sensors.validation import (
-    INSOLE_NAMES,
-    SENSOR_NAMES,
-    Problem,
-    SessionMeta,
-    describe_runs,
-    validate,
-)
+from services.sensors.schema import INSOLE_NAMES, SENSOR_NAMES, Problem, SessionMeta
+from services.sensors.validation import describe_runs, validate
 
 COMPANION = "imu_gyro_leftwrist"  # an unknown array: the second problem of each test
 
