@@ -169,6 +169,7 @@ def eval_lab(
     """Run the platform on real gait-lab recordings and score it against the lab."""
     from services.lab import validation as vl
     from services.lab import windows as lw
+    from services.lab.validation_report import markdown
     from services.settings import get_settings
     from services.weights.manifest import model_version
 
@@ -183,7 +184,7 @@ def eval_lab(
         _eval_windows(recs, window, kinematics, out, old, as_json)
         return
     rows = vl.evaluate(recs)
-    md = vl.markdown(rows, model_version(get_settings().weights_dir))
+    md = markdown(rows, model_version(get_settings().weights_dir))
     if lw.section_of(old):
         md = lw.with_section(md, lw.section_of(old))
     out.parent.mkdir(parents=True, exist_ok=True)
