@@ -168,7 +168,7 @@ def train_dynamics(
                                               "distance ignore the horizontal drift from the "
                                               "truth"),
     root_vel_reward: bool = typer.Option(True, help="reward the pelvis's horizontal velocity "
-                                                    "(env.ROOT_VEL_WEIGHTS)"),
+                                                    "(rewards.ROOT_VEL_WEIGHTS)"),
     update_threads: int = typer.Option(2, help="torch threads of the PPO update (the env "
                                                "workers idle meanwhile)"),
 ) -> None:

@@ -22,14 +22,13 @@ Observation (`OBS_LAYOUT`, `OBS_DIM` = 1198), float32:
   target_diff 69  the estimate's hinge targets of frame t minus the simulated hinge angles
   height_map 625  terrain.height_map around the root in its heading frame (zeros when flat)
 
-`TrackingEnv` is the training episode on top (reference-state init, PHC imitation reward and
-power penalty, termination), with the gym-like `reset() / step(action)` that `vec_env` runs.
+`TrackingEnv` (services.dynamics.tracking) is the training episode on top, with its reward and
+termination in services.dynamics.rewards.
 """
 
 from __future__ import annotations
 
-import math
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from typing import Any
 
@@ -39,7 +38,7 @@ import numpy as np
 from services.body import humanoid as hum
 from services.body.skeleton import FOOT_JOINTS, NUM_JOINTS, TOE_JOINTS
 from services.dynamics.balance import BalanceAssist
-from services.dynamics.reference import EstFrame, Reference, TruthFrame
+from services.dynamics.reference import EstFrame, Reference
 from services.dynamics.state_difference import (
     DIFF_DIM,
     SimState,
@@ -55,9 +54,7 @@ from services.sensors.insole import contact_threshold
 
 __all__ = [
     "OBS_DIM", "OBS_LAYOUT", "OBS_SLICES", "SELF_DIM", "SELF_LAYOUT", "SELF_SLICES",
-    "BaseControl", "EstFrame", "HumanoidEnv", "ImitationErrors", "SimState", "StepResult",
-    "TrackingConfig", "TrackingEnv", "amp_features", "has_fallen", "imitation_errors",
-    "imitation_reward", "make_tracking_env", "power", "self_state", "step_rate",
+    "BaseControl", "EstFrame", "HumanoidEnv", "SimState", "StepResult", "self_state",
 ]
 
 PHYSICS_HZ = 240
@@ -81,17 +78,6 @@ SELF_SLICES = layout_slices(SELF_LAYOUT)
 SELF_DIM = sum(n for _, n in SELF_LAYOUT)  # 225
 OBS_SLICES = layout_slices(OBS_LAYOUT)
 OBS_DIM = sum(n for _, n in OBS_LAYOUT)  # 1198
-
-# PHC imitation reward (DESIGN §6): weight and sharpness per error term, power penalty weight.
-IMITATION_WEIGHTS = {"pos": (0.5, 100.0), "rot": (0.3, 10.0), "vel": (0.1, 0.1),
-                     "ang_vel": (0.1, 0.1)}
-# With the drift-free positions (TrackingConfig.anchor_xy) nothing above rewards walking at the
-# truth's speed (the velocity term's sharpness 0.1 is flat at walking-speed errors): a tenth of
-# the weight moves from the positions to the pelvis's horizontal velocity (0.3 m/s off: 0.41).
-ROOT_VEL_WEIGHTS = {**IMITATION_WEIGHTS, "pos": (0.4, 100.0), "root_vel": (0.1, 10.0)}
-POWER_WEIGHT = 0.0005
-FALL_DISTANCE_M = 0.5
-FALL_ROOT_HEIGHT_M = 0.3
 
 _SMPL_BODY = hum.BODY_ID  # MuJoCo body id of each SMPL joint
 
@@ -442,257 +428,3 @@ def self_state(sim: SimState, out: np.ndarray | None = None) -> np.ndarray:
     out[s["body_pos"]] = vec[2:].reshape(-1)
     out[s["foot_contact"]] = sim.foot_contact
     return out
-
-
-# ---------------------------------------------------------------------------------------------
-# Rewards and termination
-# ---------------------------------------------------------------------------------------------
-
-
-@dataclass(frozen=True)
-class ImitationErrors:
-    """Mean squared errors against the truth, over the 24 bodies: pos (m², mean over bodies
-    and axes), rot (rad², squared geodesic angle of the global rotations), vel ((m/s)²) and
-    ang_vel ((rad/s)²), both mean over bodies and axes (PHC's convention)."""
-
-    pos: float
-    rot: float
-    vel: float
-    ang_vel: float
-    root_vel: float = 0.0  # (m/s)², the pelvis's horizontal velocity
-
-
-def _anchor_offset(sim: SimState, truth_body_pos: np.ndarray, anchor_xy: bool) -> np.ndarray:
-    """(3,) offset that moves the simulated root horizontally over the truth's root (zero
-    unless anchor_xy)."""
-    if not anchor_xy:
-        return np.zeros(3)
-    d = truth_body_pos[0] - sim.body_pos[0]
-    return np.array([d[0], d[1], 0.0])
-
-
-def imitation_errors(sim: SimState, truth: TruthFrame, anchor_xy: bool = False
-                     ) -> ImitationErrors:
-    """PHC-style tracking errors of the simulated state against the truth frame; with
-    `anchor_xy` the positions are compared with the simulated root moved horizontally over
-    the truth's (the horizontal drift from the truth, which the policy cannot observe, then
-    costs nothing; velocities and rotations are compared as they are)."""
-    dp = (sim.body_pos + _anchor_offset(sim, truth.body_pos, anchor_xy)
-          - truth.body_pos).ravel()
-    dv = (sim.body_lin_vel - truth.body_lin_vel).ravel()
-    dw = (sim.body_ang_vel - truth.body_ang_vel).ravel()
-    # Geodesic angle of R = R_simᵀ R_truth: atan2(|skew part| , (trace − 1) / 2), exact near 0.
-    R = sim.body_mat.transpose(0, 2, 1) @ truth.body_mat
-    skew = R - R.transpose(0, 2, 1)  # its Frobenius norm is 2√2 sin θ
-    sin = np.sqrt(np.einsum("bij,bij->b", skew, skew) * 0.125)
-    angle = np.arctan2(sin, 0.5 * (np.einsum("bii->b", R) - 1.0))
-    n = dp.size
-    dr = dv[:2]  # the root is body 0
-    return ImitationErrors(pos=float(dp @ dp) / n, rot=float(angle @ angle) / angle.size,
-                           vel=float(dv @ dv) / n, ang_vel=float(dw @ dw) / n,
-                           root_vel=float(dr @ dr))
-
-
-def imitation_reward(err: ImitationErrors,
-                     weights: dict[str, tuple[float, float]] = IMITATION_WEIGHTS) -> float:
-    """Σ w·exp(−k·error) over the terms of `weights` (name: (w, k)); by default PHC's
-    0.5·exp(−100·pos) + 0.3·exp(−10·rot) + 0.1·exp(−0.1·vel) + 0.1·exp(−0.1·ang_vel)."""
-    return float(sum(w * math.exp(-k * getattr(err, name)) for name, (w, k) in weights.items()))
-
-
-def power(sim: SimState) -> float:
-    """Mechanical power of the actuators Σ|τ·q̇| (W)."""
-    return float(np.abs(sim.torque * sim.hinge_vel).sum())
-
-
-def has_fallen(sim: SimState, ref_body_pos: np.ndarray | None = None, *,
-               max_distance: float = FALL_DISTANCE_M,
-               min_root_height: float = FALL_ROOT_HEIGHT_M, anchor_xy: bool = False) -> bool:
-    """Termination: the root is lower than `min_root_height` above the terrain, or any body is
-    farther than `max_distance` from the reference body positions (24, 3) when given (with
-    `anchor_xy`: after moving the simulated root horizontally over the reference's, so only
-    the pose and the height count, not the horizontal drift)."""
-    if sim.root_height < min_root_height:
-        return True
-    if ref_body_pos is None:
-        return False
-    d2 = ((sim.body_pos + _anchor_offset(sim, ref_body_pos, anchor_xy)
-           - ref_body_pos) ** 2).sum(-1)
-    return bool(d2.max() > max_distance * max_distance)
-
-
-# ---------------------------------------------------------------------------------------------
-# Training episodes
-# ---------------------------------------------------------------------------------------------
-
-AMP_KEYS = ("root_pos", "root_quat", "root_lin_vel", "root_ang_vel", "hinge_pos", "hinge_vel",
-            "body_pos")
-
-
-def amp_features(info: dict[str, np.ndarray]) -> np.ndarray:
-    """AMP features (N, amp.FRAME_DIM) from a batch of TrackingEnv infos (the amp_* arrays).
-
-    The AMP inputs travel raw and are featurised here in one batched call, far cheaper than
-    once per environment step in the workers.
-    """
-    from services.dynamics.amp import frame_features
-
-    return frame_features(**{k: info[f"amp_{k}"] for k in AMP_KEYS})
-
-
-@dataclass(frozen=True)
-class TrackingConfig:
-    """Episode settings of TrackingEnv."""
-
-    episode_frames: int = 300  # longest episode, control steps
-    random_start: bool = True  # reference-state init at a random frame (else frame 0)
-    angle_noise: float = 0.0  # RSI perturbation of hinge angles, rad (std)
-    vel_noise: float = 0.0  # RSI perturbation of qvel (std)
-    fall_distance: float = FALL_DISTANCE_M
-    min_root_height: float = FALL_ROOT_HEIGHT_M
-    power_weight: float = POWER_WEIGHT
-    # the base the residual acts around (base_targets): balance feedforward, no velocity lead
-    control: BaseControl = BaseControl(velocity_lead=False)
-    # imitation positions and the body-distance termination ignore the horizontal drift from
-    # the truth (imitation_errors, has_fallen)
-    anchor_xy: bool = False
-    root_vel_reward: bool = False  # imitation_reward with ROOT_VEL_WEIGHTS
-
-    def __post_init__(self) -> None:
-        if self.episode_frames < 1:
-            raise ValueError(f"episode_frames={self.episode_frames} must be >= 1")
-
-
-class TrackingEnv:
-    """Training episodes tracking references with truth (gym-like; one env per process slot).
-
-    reset() → obs; step(action) → (obs, reward, terminated, truncated, info). The action is
-    the residual (69,) rad added to the base targets of the frame being reached
-    (`HumanoidEnv.base_targets` with `config.control`; ActorCritic.residual gives it).
-    reward = PHC imitation reward − power_weight · power; the AMP reward is the trainer's
-    (from `amp_features(info)`). info holds per step: imitation, power, reward_task, frame,
-    ref (index) and the amp_* inputs of the new state.
-    Terminated on a fall (`has_fallen` against the truth); truncated at the reference's end or
-    after `config.episode_frames` steps. References of several subjects get one HumanoidEnv
-    per subject.
-    """
-
-    obs_dim = OBS_DIM
-    act_dim = hum.NUM_HINGES
-
-    def __init__(self, refs: Sequence[Reference], *, seed: int = 0,
-                 terrain: Terrain | None = None, physics_hz: int = PHYSICS_HZ,
-                 control_hz: int = CONTROL_HZ, config: TrackingConfig | None = None) -> None:
-        if not refs:
-            raise ValueError("TrackingEnv needs at least one reference")
-        for r in refs:
-            if r.truth is None:
-                raise ValueError(f"reference {r.name!r} has no truth; training needs it")
-            if r.num_frames < 2:
-                raise ValueError(f"reference {r.name!r} is shorter than 2 frames")
-        self.refs = list(refs)
-        self.config = config or TrackingConfig()
-        self.rng = np.random.default_rng(seed)
-        self._terrain = terrain
-        self._hz = (physics_hz, control_hz)
-        self._envs: dict[tuple[float, float], HumanoidEnv] = {}
-        self.env: HumanoidEnv | None = None
-        self.ref_index = 0
-        self.frame = 0
-        self.steps = 0
-
-    def _env_for(self, ref: Reference) -> HumanoidEnv:
-        key = (ref.height_m, ref.mass_kg)
-        if key not in self._envs:
-            self._envs[key] = HumanoidEnv(ref.height_m, ref.mass_kg, self._terrain, *self._hz)
-        return self._envs[key]
-
-    @property
-    def ref(self) -> Reference:
-        return self.refs[self.ref_index]
-
-    def reset(self, ref_index: int | None = None, frame: int | None = None) -> np.ndarray:
-        """Start an episode (random reference and start frame unless given); its first obs."""
-        cfg = self.config
-        self.ref_index = (int(self.rng.integers(len(self.refs))) if ref_index is None
-                          else int(ref_index))
-        ref = self.ref
-        if frame is None:
-            frame = int(self.rng.integers(ref.num_frames - 1)) if cfg.random_start else 0
-        if not 0 <= frame < ref.num_frames - 1:
-            raise ValueError(f"start frame {frame} leaves no step in {ref.num_frames} frames")
-        self.env = self._env_for(ref)
-        self.env.reset(ref, frame, angle_noise=cfg.angle_noise, vel_noise=cfg.vel_noise,
-                       rng=self.rng)
-        self.frame, self.steps = frame, 0
-        return self.env.observation(ref, frame + 1)
-
-    def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict]:
-        """One control step with residual `action` (69,) rad."""
-        if self.env is None:
-            raise RuntimeError("call reset() before step()")
-        action = np.asarray(action, dtype=np.float64)
-        if action.shape != (self.act_dim,):
-            raise ValueError(f"action has shape {action.shape}; expected ({self.act_dim},) "
-                             "hinge target residuals in rad")
-        ref, env, cfg = self.ref, self.env, self.config
-        t = self.frame + 1
-        res = env.step(env.base_targets(ref, t, cfg.control) + action)
-        self.frame, self.steps = t, self.steps + 1
-        sim = res.state
-        truth = ref.truth_frame(t)
-        err = imitation_errors(sim, truth, cfg.anchor_xy)
-        imit = imitation_reward(err, ROOT_VEL_WEIGHTS if cfg.root_vel_reward
-                                else IMITATION_WEIGHTS)
-        pw = power(sim)
-        reward = imit - cfg.power_weight * pw
-        terminated = res.unstable or has_fallen(sim, truth.body_pos,
-                                                max_distance=cfg.fall_distance,
-                                                min_root_height=cfg.min_root_height,
-                                                anchor_xy=cfg.anchor_xy)
-        truncated = not terminated and (t >= ref.num_frames - 1
-                                        or self.steps >= cfg.episode_frames)
-        obs = env.observation(ref, min(t + 1, ref.num_frames - 1))
-        if res.unstable:  # a diverged state must not reach the trainer's buffers
-            np.nan_to_num(obs, copy=False, nan=0.0, posinf=0.0, neginf=0.0)
-        info: dict = {"imitation": imit, "power": pw, "reward_task": reward, "frame": t,
-                      "ref": self.ref_index, "unstable": res.unstable}
-        info.update({f"amp_{k}": v for k, v in sim.amp_inputs().items()})
-        return obs, (0.0 if res.unstable else reward), terminated, truncated, info
-
-
-def make_tracking_env(index: int, refs: Sequence[Reference], seed: int = 0,
-                      **kwargs: object) -> TrackingEnv:
-    """TrackingEnv number `index` of a batch, seeded seed + index (a picklable VecEnv factory
-    through functools.partial(make_tracking_env, refs=..., seed=..., config=...))."""
-    return TrackingEnv(refs, seed=seed + index, **kwargs)  # type: ignore[arg-type]
-
-
-def step_rate(steps: int = 600, physics_hz: int = PHYSICS_HZ,
-              control_hz: int = CONTROL_HZ) -> dict[str, float]:
-    """Control steps per second on this core, standing on flat ground: `step` alone (PD
-    targets held), and a full TrackingEnv step (step, observation, reward, termination)."""
-    import time
-
-    from services.dynamics.reference import standing_reference
-
-    if steps < 1:
-        raise ValueError(f"steps={steps} must be >= 1")
-    ref = standing_reference(seconds=max(2.0, (steps + 2) / control_hz), fps=control_hz)
-    env = HumanoidEnv(ref.height_m, ref.mass_kg, physics_hz=physics_hz, control_hz=control_hz)
-    env.reset(ref, 0)
-    target = ref.targets[0]
-    t0 = time.perf_counter()
-    for _ in range(steps):
-        env.step(target)
-    step_only = steps / (time.perf_counter() - t0)
-    task = TrackingEnv([ref], physics_hz=physics_hz, control_hz=control_hz,
-                       config=TrackingConfig(episode_frames=steps, random_start=False))
-    task.reset()
-    zero = np.zeros(task.act_dim)
-    t0 = time.perf_counter()
-    for _ in range(steps):
-        *_, terminated, truncated, _ = task.step(zero)
-        if terminated or truncated:
-            task.reset()
-    return {"step_per_s": step_only, "tracking_step_per_s": steps / (time.perf_counter() - t0)}

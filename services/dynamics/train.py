@@ -22,16 +22,12 @@ import torch
 from tqdm import tqdm
 
 from services.dynamics.amp import FRAME_DIM, WINDOW, Discriminator
-from services.dynamics.env import (
-    BaseControl,
-    TrackingConfig,
-    amp_features,
-    make_tracking_env,
-)
+from services.dynamics.env import BaseControl
 from services.dynamics.policy import ActorCritic
 from services.dynamics.ppo import PPOConfig, Rollout, update
 from services.dynamics.reference import Reference
 from services.dynamics.terrain import MAP_DIM
+from services.dynamics.tracking import TrackingConfig, amp_features, make_tracking_env
 from services.weights.checkpoint import check_resumable, file_sha256, save_atomic
 
 # Settings added after checkpoints were written: those lacking one were trained with this value.
@@ -77,7 +73,7 @@ class DynamicsTrainConfig:
     # on the distance, none on the pelvis height; the root-relative pose was then within 0.37 m
     # of the truth's in a tenth of them (median 0.71 m).
     anchor_xy: bool = True
-    # ... and then the pelvis's horizontal velocity is rewarded instead (env.ROOT_VEL_WEIGHTS):
+    # ... and then the pelvis's horizontal velocity is rewarded instead (rewards.ROOT_VEL_WEIGHTS):
     # 30 min of training with anchor_xy alone raised the simulated frames 76.9 -> 79.1 % but the
     # 10 s drift from the truth went 1.13 -> 1.31 m (16 unseen sessions)
     root_vel_reward: bool = True

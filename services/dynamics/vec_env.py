@@ -4,7 +4,7 @@ Generic over the environment: `VecEnv(factory, num_envs, num_workers)` calls the
 `factory(index) -> env` inside the workers (environment `index` of `num_envs`), where env has
 the gym-like `reset() -> obs` and `step(action) -> (obs, reward, terminated, truncated, info)`
 (info: a dict of numbers or arrays with the same keys and shapes every step), e.g.
-`env.TrackingEnv`. Each worker holds a contiguous block of environments and steps them in turn;
+`tracking.TrackingEnv`. Each worker holds a contiguous block of environments and steps them in turn;
 one batched message goes each way per worker and step.
 
 Auto-reset: an environment that terminates or truncates is reset at once in its worker; the

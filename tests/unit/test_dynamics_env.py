@@ -13,6 +13,8 @@ from services.body import humanoid as hum
 from services.body import rotations as rot
 from services.body.skeleton import KEY_JOINTS, NUM_JOINTS, SENSOR_SEGMENTS, Skeleton
 from services.dynamics import env as denv
+from services.dynamics import rewards as drew
+from services.dynamics import tracking as dtrack
 from services.dynamics.amp import FRAME_DIM, frame_features
 from services.dynamics.reference import (
     EstFrame,
@@ -433,7 +435,7 @@ def test_standing_reference_stays_standing_for_two_seconds(env, standing: Refere
     for t in range(1, standing.num_frames):  # 2 s at 60 Hz
         res = env.step(target_angles(standing, t))
         truth = standing.truth_frame(t)
-        assert not res.unstable and not denv.has_fallen(res.state, truth.body_pos)
+        assert not res.unstable and not drew.has_fallen(res.state, truth.body_pos)
         worst = max(worst, float(np.linalg.norm(res.state.body_pos - truth.body_pos, axis=1)
                                  .max()))
     s = res.state
@@ -553,47 +555,47 @@ def test_imitation_errors_reward_power_and_fall(env, moving: Reference) -> None:
     sim = env.reset(None, qpos=moving.truth_qpos[20], qvel=moving.truth_qvel[20])
     same = TruthFrame(sim.body_pos, sim.body_quat, sim.body_lin_vel, sim.body_ang_vel,
                       np.ones(2))
-    err = denv.imitation_errors(sim, same)
+    err = drew.imitation_errors(sim, same)
     assert max(err.pos, err.vel, err.ang_vel) == 0.0 and err.rot < 1e-12
-    assert denv.imitation_reward(err) == pytest.approx(1.0)
+    assert drew.imitation_reward(err) == pytest.approx(1.0)
     rng = np.random.default_rng(6)
     other_q = rot.quat_normalize(rng.normal(size=(24, 4)))
     shifted = TruthFrame(sim.body_pos + [0.1, 0.0, 0.0], other_q, sim.body_lin_vel + 1.0,
                          sim.body_ang_vel, np.ones(2))
-    err = denv.imitation_errors(sim, shifted)
+    err = drew.imitation_errors(sim, shifted)
     assert err.pos == pytest.approx(0.01 / 3) and err.vel == pytest.approx(1.0)
     assert err.rot == pytest.approx(float(np.mean(rot.quat_geodesic(sim.body_quat, other_q) ** 2)))
     want = (0.5 * np.exp(-100 * 0.01 / 3) + 0.3 * np.exp(-10 * err.rot) + 0.1 * np.exp(-0.1)
             + 0.1)
-    assert denv.imitation_reward(err) == pytest.approx(want)
+    assert drew.imitation_reward(err) == pytest.approx(want)
     # the pelvis's horizontal velocity: 1 m/s off in x and in y
     assert err.root_vel == pytest.approx(2.0)
     want_rv = (0.4 * np.exp(-100 * 0.01 / 3) + 0.3 * np.exp(-10 * err.rot) + 0.1 * np.exp(-0.1)
                + 0.1 + 0.1 * np.exp(-10 * 2.0))
-    assert denv.imitation_reward(err, denv.ROOT_VEL_WEIGHTS) == pytest.approx(want_rv)
+    assert drew.imitation_reward(err, drew.ROOT_VEL_WEIGHTS) == pytest.approx(want_rv)
     s = env.step(moving.targets[21]).state
-    assert denv.power(s) == pytest.approx(float(np.sum(np.abs(s.torque * s.hinge_vel))))
-    assert denv.power(s) > 0.0
+    assert drew.power(s) == pytest.approx(float(np.sum(np.abs(s.torque * s.hinge_vel))))
+    assert drew.power(s) > 0.0
     # Termination.
     tf = moving.truth_frame(21)
-    assert not denv.has_fallen(s, tf.body_pos)
-    assert not denv.has_fallen(s, s.body_pos + [0.0, 0.4, 0.0])
-    assert denv.has_fallen(s, s.body_pos + np.where(np.arange(24)[:, None] == 22, 0.6, 0.0))
+    assert not drew.has_fallen(s, tf.body_pos)
+    assert not drew.has_fallen(s, s.body_pos + [0.0, 0.4, 0.0])
+    assert drew.has_fallen(s, s.body_pos + np.where(np.arange(24)[:, None] == 22, 0.6, 0.0))
     # Anchored: a horizontal drift of the whole body is not an error, a raised body is.
     drift = s.body_pos + [0.8, -0.9, 0.0]
-    assert denv.has_fallen(s, drift) and not denv.has_fallen(s, drift, anchor_xy=True)
-    assert denv.has_fallen(s, s.body_pos + [0.0, 0.0, 0.6], max_distance=0.5, anchor_xy=True)
+    assert drew.has_fallen(s, drift) and not drew.has_fallen(s, drift, anchor_xy=True)
+    assert drew.has_fallen(s, s.body_pos + [0.0, 0.0, 0.6], max_distance=0.5, anchor_xy=True)
     moved = TruthFrame(sim.body_pos + [0.8, -0.9, 0.0], sim.body_quat, sim.body_lin_vel,
                        sim.body_ang_vel, np.ones(2))
-    assert denv.imitation_errors(sim, moved).pos == pytest.approx((0.64 + 0.81) / 3)
-    assert denv.imitation_errors(sim, moved, anchor_xy=True).pos == pytest.approx(0.0, abs=1e-20)
+    assert drew.imitation_errors(sim, moved).pos == pytest.approx((0.64 + 0.81) / 3)
+    assert drew.imitation_errors(sim, moved, anchor_xy=True).pos == pytest.approx(0.0, abs=1e-20)
     bent = sim.body_pos + np.where(np.arange(24)[:, None] == 15, [0.3, 0.0, 0.0], 0.0)
-    err = denv.imitation_errors(sim, TruthFrame(bent + [2.0, 0.0, 0.0], sim.body_quat,
+    err = drew.imitation_errors(sim, TruthFrame(bent + [2.0, 0.0, 0.0], sim.body_quat,
                                                 sim.body_lin_vel, sim.body_ang_vel, np.ones(2)),
                                 anchor_xy=True)
     assert err.pos == pytest.approx(0.09 / 72)
     low = env.reset(None, qpos=np.r_[0.0, 0.0, 0.25, 1.0, 0.0, 0.0, 0.0, np.zeros(69)])
-    assert low.root_height == pytest.approx(0.25) and denv.has_fallen(low)
+    assert low.root_height == pytest.approx(0.25) and drew.has_fallen(low)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -602,14 +604,14 @@ def test_imitation_errors_reward_power_and_fall(env, moving: Reference) -> None:
 
 
 def test_tracking_episode(standing: Reference, moving: Reference) -> None:
-    te = denv.TrackingEnv([standing], seed=0, config=denv.TrackingConfig(episode_frames=12))
+    te = dtrack.TrackingEnv([standing], seed=0, config=dtrack.TrackingConfig(episode_frames=12))
     obs = te.reset(frame=3)
     assert obs.shape == (te.obs_dim,) and te.act_dim == hum.NUM_HINGES
     for k in range(12):
         obs, reward, terminated, truncated, info = te.step(np.zeros(te.act_dim))
         assert 0.9 < reward <= 1.0 and not terminated and info["frame"] == 4 + k
         assert truncated == (k == 11)
-    feats = denv.amp_features({k: np.asarray(v)[None] for k, v in info.items()})
+    feats = dtrack.amp_features({k: np.asarray(v)[None] for k, v in info.items()})
     sim = te.env.sim_state()
     np.testing.assert_array_equal(feats[0], frame_features(**sim.amp_inputs()))
     assert feats.shape == (1, FRAME_DIM) and standing.amp_frames().shape == (121, FRAME_DIM)
@@ -622,16 +624,16 @@ def test_tracking_episode(standing: Reference, moving: Reference) -> None:
             break
     assert terminated
     with pytest.raises(ValueError, match="truth"):
-        denv.TrackingEnv([Reference(**{k: getattr(moving, k) for k in (
+        dtrack.TrackingEnv([Reference(**{k: getattr(moving, k) for k in (
             "fps", "height_m", "mass_kg", "joint_rel", "global_quat", "local_quat", "key_vel",
             "sensors", "insole_grf", "insole_cop", "insole_contact")})])
 
 
-def _failing_factory(index: int) -> denv.TrackingEnv:
+def _failing_factory(index: int) -> dtrack.TrackingEnv:
     raise RuntimeError(f"factory refuses env {index}")
 
 
-def _count_resets(env: denv.TrackingEnv, index: int) -> None:
+def _count_resets(env: dtrack.TrackingEnv, index: int) -> None:
     """A reset hook that leaves a trace on the environment (env.auto_resets)."""
     env.auto_resets = getattr(env, "auto_resets", 0) + 1
     env.last_hook_index = index
@@ -639,8 +641,8 @@ def _count_resets(env: denv.TrackingEnv, index: int) -> None:
 
 def test_vec_env_matches_single_envs(standing: Reference, moving: Reference) -> None:
     assert split_indices(5, 2) == [[0, 1, 2], [3, 4]]
-    cfg = denv.TrackingConfig(episode_frames=7, angle_noise=0.02, vel_noise=0.05)
-    factory = functools.partial(denv.make_tracking_env, refs=[standing, moving], seed=11,
+    cfg = dtrack.TrackingConfig(episode_frames=7, angle_noise=0.02, vel_noise=0.05)
+    factory = functools.partial(dtrack.make_tracking_env, refs=[standing, moving], seed=11,
                                 config=cfg)
     n, steps = 4, 16
     rng = np.random.default_rng(1)
@@ -681,7 +683,7 @@ def test_vec_env_matches_single_envs(standing: Reference, moving: Reference) -> 
 @pytest.mark.slow
 def test_control_step_rate() -> None:
     """Throughput per core, printed (a measurement, not a gate: the cores are shared)."""
-    rate = denv.step_rate(600)
+    rate = dtrack.step_rate(600)
     print(f"\ncontrol steps/s per core: step {rate['step_per_s']:.0f}, tracking step "
           f"(+ observation, reward, termination) {rate['tracking_step_per_s']:.0f}")
     assert set(rate) == {"step_per_s", "tracking_step_per_s"}
