@@ -96,6 +96,86 @@ def _strapdown(acc: np.ndarray, gyro_dps: np.ndarray, rate: float, q0: np.ndarra
     return q, free, positions(vel, rate)
 
 
+def _calibrated_foot(acc: np.ndarray, gyr: np.ndarray, r: float, toe: np.ndarray,
+                     heel: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """One foot IMU calibrated on its first still period: the segment orientation, the free
+    acceleration and the zero-velocity-updated path (at the IMU rate r). The tilt comes from
+    gravity, the heading from the foot markers (heel → toe) over the same still period."""
+    still = _stills(gyr, r)
+    first = contact_runs(still)[0]
+    a0 = acc[first[0]:first[1] + 1].mean(axis=0)
+    tilt = rot.quat_between(a0, EZ)
+    k = slice(int(first[0] * GAITMAP_MOCAP_RATE / r), int(first[1] * GAITMAP_MOCAP_RATE / r)
+              + 1)
+    fwd = np.nanmean(toe[k] - heel[k], axis=0)
+    heading = math.atan2(fwd[1], fwd[0])
+    q_h = rot.quat_about_z(np.array(heading))
+    # the sensor's forward axis seen in the world after the tilt fix, turned onto `heading`
+    x_w = rot.quat_apply(tilt, EX)
+    q0 = rot.quat_mul(rot.quat_about_z(np.array(heading - math.atan2(x_w[1], x_w[0]))), tilt)
+    q, fa, pos = _strapdown(acc, gyr, r, q0, first, still)
+    return rot.quat_mul(rot.quat_mul(q, rot.quat_conj(q0)), q_h), fa, pos
+
+
+def _labelled_strides(events: np.ndarray, r: float
+                      ) -> tuple[list[tuple[float, int, int]], list[tuple[float, float, int]],
+                                 dict[str, SideEvents]]:
+    """The hand-labelled events (t, side, IC / TO), strides (start, end, side) in s, and the
+    events per side."""
+    labelled, strides = [], []
+    for row in events:
+        side = SIDES.index(str(row["foot"]))
+        labelled += [(float(row["ic"]) / r, side, IC), (float(row["tc"]) / r, side, TO)]
+        strides.append((float(row["start"]) / r, float(row["end"]) / r, side))
+    labelled = sorted(set(labelled))
+    ev_truth = {side: SideEvents(np.array([t for t, s, k in labelled if s == i and k == IC]),
+                                 np.array([t for t, s, k in labelled if s == i and k == TO]))
+                for i, side in enumerate(SIDES)}
+    return labelled, strides, ev_truth
+
+
+def _devices() -> dict[str, dict[str, Any]]:
+    """The session's devices: the real foot IMUs, the synthetic wrists and insoles."""
+    devices: dict[str, dict[str, Any]] = {
+        f"{side}_foot": {"model": "gaitmap real foot IMU (instep, 204.8 Hz), calibrated on "
+                                  "the first still period", "synthetic": False}
+        for side in SIDES}
+    for side in SIDES:
+        devices[f"{side}_wrist"] = {"model": "SYNTHETIC wrist IMU: no arm data; upper-body "
+                                             "model on a pelvis between the IMU foot paths",
+                                    "synthetic": True}
+        devices[side] = {"model": "SYNTHETIC insole: contact from the foot gyro events, body "
+                                  "weight shared by a double-support transfer",
+                         "plate_coverage_pct": 0.0}
+    return devices
+
+
+def _with_wrists(skel: Skeleton, feet_pos: list[np.ndarray], feet_q: list[np.ndarray],
+                 feet_acc: list[np.ndarray], n: int) -> tuple[np.ndarray, np.ndarray]:
+    """imu_ori and imu_acc (n, 4, …) of the session: synthetic wrists, from the upper-body
+    model on a pelvis midway between the IMU-only foot paths, beside the real feet."""
+    mid = 0.5 * (feet_pos[0] + feet_pos[1])
+    mid = lowpass(mid, FPS, 1.0)
+    h = [rot.heading_angle(q) for q in feet_q]
+    heading = np.unwrap(np.arctan2(np.sin(h[0]) + np.sin(h[1]), np.cos(h[0]) + np.cos(h[1])))
+    heading = lowpass(heading, FPS, 1.0)
+    root = mid + np.array([0.0, 0.0, skel.rest_root_height])
+    local = np.tile(rot.identity_quat((NUM_JOINTS,)), (n, 1, 1))
+    local[:, 0] = rot.quat_about_z(heading)
+    u = np.stack([np.cos(heading), np.sin(heading), np.zeros(n)], -1)
+    ahead = ((feet_pos[1] - feet_pos[0]) * u).sum(-1)  # right foot ahead of the left
+    ahead = ahead - ahead.mean()
+    zero = np.zeros(n)
+    upper_body(local, local[:, 0], heading, {
+        "rot": zero, "roll": zero, "tilt": zero, "lean": np.full(n, TRUNK_LEAN_RAD),
+        "side_lean": zero, "arm_l": FOOT_ARM_GAIN * ahead, "arm_r": -FOOT_ARM_GAIN * ahead})
+    pos_fk, glob = skel.fk(local, root)
+    imu_ori = rot.quat_normalize(np.stack([glob[:, ELBOW[0]], glob[:, ELBOW[1]], *feet_q], 1))
+    imu_acc = np.stack([second_difference(pos_fk[:, WRIST[0]], FPS),
+                        second_difference(pos_fk[:, WRIST[1]], FPS), *feet_acc], 1)
+    return imu_ori, imu_acc
+
+
 def read_gaitmap(folder: str | Path, height_m: float | None = None,
                  mass_kg: float | None = None) -> Session:
     """A session from gaitmap's example data: its real foot IMUs, calibrated, with insoles
@@ -133,21 +213,9 @@ def read_gaitmap(folder: str | Path, height_m: float | None = None,
     skel = Skeleton(height)
     seg_q, free, zupt, ev = [], [], [], {}
     for s, (side, pre) in enumerate(zip(SIDES, ("L", "R"), strict=True)):
-        still = _stills(gyr[:, s], r)
-        first = contact_runs(still)[0]
-        a0 = acc[first[0]:first[1] + 1, s].mean(axis=0)
-        tilt = rot.quat_between(a0, EZ)
-        k = slice(int(first[0] * GAITMAP_MOCAP_RATE / r), int(first[1] * GAITMAP_MOCAP_RATE / r)
-                  + 1)
-        fwd = np.nanmean(markers[f"{pre}_TOE"][k] - markers[f"{pre}_FCC"][k], axis=0)
-        heading = math.atan2(fwd[1], fwd[0])
-        q_h = rot.quat_about_z(np.array(heading))
-        # the sensor's forward axis seen in the world after the tilt fix, turned onto `heading`
-        x_w = rot.quat_apply(tilt, EX)
-        q0 = rot.quat_mul(rot.quat_about_z(np.array(heading - math.atan2(x_w[1], x_w[0]))),
-                          tilt)
-        q, fa, pos = _strapdown(acc[:, s], gyr[:, s], r, q0, first, still)
-        seg_q.append(rot.quat_mul(rot.quat_mul(q, rot.quat_conj(q0)), q_h))
+        q, fa, pos = _calibrated_foot(acc[:, s], gyr[:, s], r, markers[f"{pre}_TOE"],
+                                      markers[f"{pre}_FCC"])
+        seg_q.append(q)
         free.append(fa)
         zupt.append(pos)
         ev[side] = gyro_events(gyr[:, s], r)
@@ -159,26 +227,7 @@ def read_gaitmap(folder: str | Path, height_m: float | None = None,
     feet_acc = [fr.linear(lowpass(a, r, IMU_LOWPASS_HZ)) for a in free]
     feet_pos = [fr.linear(p) for p in zupt]
     c60 = fr.nearest(contact)
-    # pelvis and synthetic wrists from the IMU-only foot paths
-    mid = 0.5 * (feet_pos[0] + feet_pos[1])
-    mid = lowpass(mid, FPS, 1.0)
-    h = [rot.heading_angle(q) for q in feet_q]
-    heading = np.unwrap(np.arctan2(np.sin(h[0]) + np.sin(h[1]), np.cos(h[0]) + np.cos(h[1])))
-    heading = lowpass(heading, FPS, 1.0)
-    root = mid + np.array([0.0, 0.0, skel.rest_root_height])
-    local = np.tile(rot.identity_quat((NUM_JOINTS,)), (n, 1, 1))
-    local[:, 0] = rot.quat_about_z(heading)
-    u = np.stack([np.cos(heading), np.sin(heading), np.zeros(n)], -1)
-    ahead = ((feet_pos[1] - feet_pos[0]) * u).sum(-1)  # right foot ahead of the left
-    ahead = ahead - ahead.mean()
-    zero = np.zeros(n)
-    upper_body(local, local[:, 0], heading, {
-        "rot": zero, "roll": zero, "tilt": zero, "lean": np.full(n, TRUNK_LEAN_RAD),
-        "side_lean": zero, "arm_l": FOOT_ARM_GAIN * ahead, "arm_r": -FOOT_ARM_GAIN * ahead})
-    pos_fk, glob = skel.fk(local, root)
-    imu_ori = rot.quat_normalize(np.stack([glob[:, ELBOW[0]], glob[:, ELBOW[1]], *feet_q], 1))
-    imu_acc = np.stack([second_difference(pos_fk[:, WRIST[0]], FPS),
-                        second_difference(pos_fk[:, WRIST[1]], FPS), *feet_acc], 1)
+    imu_ori, imu_acc = _with_wrists(skel, feet_pos, feet_q, feet_acc, n)
     grf = _transfer_grf(c60, mass)
     cop = insole_cop(skel, c60, FPS)
     # truth
@@ -186,28 +235,9 @@ def read_gaitmap(folder: str | Path, height_m: float | None = None,
                         for p in ("L", "R")], 1)
     foot60 = np.stack([np.stack([np.interp(fr.times, t_mc, foot_mk[:, s, k]) for k in range(3)],
                                 -1) for s in range(2)], 1)
-    labelled, strides = [], []
-    for row in events:
-        side = SIDES.index(str(row["foot"]))
-        labelled += [(float(row["ic"]) / r, side, IC), (float(row["tc"]) / r, side, TO)]
-        strides.append((float(row["start"]) / r, float(row["end"]) / r, side))
-    labelled = sorted(set(labelled))
-    ev_truth = {side: SideEvents(np.array([t for t, s, k in labelled if s == i and k == IC]),
-                                 np.array([t for t, s, k in labelled if s == i and k == TO]))
-                for i, side in enumerate(SIDES)}
-    devices: dict[str, dict[str, Any]] = {
-        f"{side}_foot": {"model": "gaitmap real foot IMU (instep, 204.8 Hz), calibrated on "
-                                  "the first still period", "synthetic": False}
-        for side in SIDES}
-    for side in SIDES:
-        devices[f"{side}_wrist"] = {"model": "SYNTHETIC wrist IMU: no arm data; upper-body "
-                                             "model on a pelvis between the IMU foot paths",
-                                    "synthetic": True}
-        devices[side] = {"model": "SYNTHETIC insole: contact from the foot gyro events, body "
-                                  "weight shared by a double-support transfer",
-                         "plate_coverage_pct": 0.0}
+    labelled, strides, ev_truth = _labelled_strides(events, r)
     meta = SessionMeta(subject=Subject(height_m=height, mass_kg=mass), sample_rate_hz=FPS,
-                       devices=devices,
+                       devices=_devices(),
                        notes="gaitmap example data: real foot IMUs; subject height/mass "
                              f"{'given' if height_m else 'assumed'} {height} m / {mass} kg")
     truth = {

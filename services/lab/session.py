@@ -107,16 +107,78 @@ def _lab_outputs(rec: LabRecording, ms: MarkerSet, span: slice, fr: _Frames
     return angles, moments
 
 
-def lab_session(rec: LabRecording, marker_set: str | Path | None = None,
-                height_m: float | None = None, mass_kg: float | None = None) -> Session:
-    """A session v1 (60 Hz) with virtual wearables and truth arrays from a lab recording."""
-    ms = choose_marker_set(rec, marker_set)
+def _height_mass(rec: LabRecording, height_m: float | None, mass_kg: float | None
+                 ) -> tuple[float, float]:
+    """The subject's height and mass: as given, else the file's; neither: an error."""
     height = height_m or rec.height_m
     mass = mass_kg or rec.mass_kg
     if not height or not mass:
         what = " and ".join(n for n, v in (("height", height), ("mass", mass)) if not v)
         raise LabImportError(f"{rec.source}: the file has no subject {what}; pass "
                              "--height (m) and --mass (kg)")
+    return height, mass
+
+
+def _remove_belt(b: _Body, cop_w: np.ndarray, belt: np.ndarray, frames: int,
+                 rate: float) -> np.ndarray:
+    """Move the markers and joint centres (in place) and the CoP (returned) with the belt, so
+    a treadmill walk becomes an overground one (belt zero: nothing moves)."""
+    shift = np.outer(np.arange(frames) / rate, belt)
+    b.m = {k: v - shift for k, v in b.m.items()}
+    b.hjc = [x - shift for x in b.hjc]
+    b.kjc = [x - shift for x in b.kjc]
+    b.ajc = [x - shift for x in b.ajc]
+    return cop_w - shift[:, None]
+
+
+def _virtual_imus(b: _Body, g: dict[int, np.ndarray], fr: _Frames, pos_fk: np.ndarray,
+                  glob60: np.ndarray, feet_q: list[np.ndarray], ankles: list[np.ndarray]
+                  ) -> tuple[np.ndarray, np.ndarray]:
+    """imu_ori and imu_acc: measured foot frames and ankle centres; forearms and wrist centres
+    from the arm markers (or, without them, the model's)."""
+    if b.arms:
+        wrists = [fr.linear(_arm_centres(b, s)[2]) for s in range(2)]
+        fore_q = [fr.slerp(g[ELBOW[s]]) for s in range(2)]
+    else:
+        wrists = [pos_fk[:, WRIST[s]] for s in range(2)]
+        fore_q = [glob60[:, ELBOW[s]] for s in range(2)]
+    imu_ori = rot.quat_normalize(np.stack([fore_q[0], fore_q[1], feet_q[0], feet_q[1]], 1))
+    imu_acc = second_difference(np.stack([wrists[0], wrists[1], ankles[0], ankles[1]], 1), FPS)
+    return imu_ori, imu_acc
+
+
+def _joint_centres(b: _Body, fr: _Frames, root60: np.ndarray, ankles: list[np.ndarray]
+                   ) -> np.ndarray:
+    """truth_joint_pos (n, 24, 3): the marker joint centres, NaN where there are none."""
+    joint_pos = np.full((root60.shape[0], NUM_JOINTS, 3), np.nan)
+    joint_pos[:, 0] = root60
+    for s in range(2):
+        joint_pos[:, HIP[s]] = fr.linear(b.hjc[s])
+        joint_pos[:, KNEE[s]] = fr.linear(b.kjc[s])
+        joint_pos[:, ANKLE[s]] = ankles[s]
+        if b.arms:
+            sjc, ejc, wjc = _arm_centres(b, s)
+            joint_pos[:, SHOULDER[s]] = fr.linear(sjc)
+            joint_pos[:, ELBOW[s]] = fr.linear(ejc)
+            joint_pos[:, WRIST[s]] = fr.linear(wjc)
+    return joint_pos
+
+
+def _notes(rec: LabRecording, ms: MarkerSet, b: _Body, belt: np.ndarray,
+           event_source: str) -> str:
+    ground = (f"treadmill, belt {np.hypot(*belt[:2]):.2f} m/s removed" if belt.any()
+              else "overground")
+    notes = (f"imported from {Path(rec.source.split(' + ')[0]).name} ({ms.name}); {ground}; "
+             f"wrists {'from arm markers' if b.arms else 'SYNTHETIC (no arm markers)'}; "
+             f"events from {event_source}")
+    return notes + "".join(f"; warning: {w}" for w in rec.warnings)
+
+
+def lab_session(rec: LabRecording, marker_set: str | Path | None = None,
+                height_m: float | None = None, mass_kg: float | None = None) -> Session:
+    """A session v1 (60 Hz) with virtual wearables and truth arrays from a lab recording."""
+    ms = choose_marker_set(rec, marker_set)
+    height, mass = _height_mass(rec, height_m, mass_kg)
     required = (*PELVIS_ROLES, *LEG_ROLES)
     missing = [r for r in required if ms.resolve(rec.markers, r) is None]
     if missing:
@@ -141,12 +203,7 @@ def lab_session(rec: LabRecording, marker_set: str | Path | None = None,
     loaded = measured & (fz > CONTACT_N)
     contact = _merge_contact(marker_contact, loaded, owner, plates, rec.rate)
     belt = _belt_velocity(b, contact)
-    shift = np.outer(np.arange(Tm) / rec.rate, belt)
-    b.m = {k: v - shift for k, v in b.m.items()}
-    b.hjc = [x - shift for x in b.hjc]
-    b.kjc = [x - shift for x in b.kjc]
-    b.ajc = [x - shift for x in b.ajc]
-    cop_w = cop_w - shift[:, None]
+    cop_w = _remove_belt(b, cop_w, belt, Tm, rec.rate)
     skel = Skeleton(height)
     g = _global_rotations(b)
     for s in range(2):
@@ -162,17 +219,9 @@ def lab_session(rec: LabRecording, marker_set: str | Path | None = None,
     root60 = fr.linear(root)
     local60 = rot.quat_normalize(fr.slerp(local))
     pos_fk, glob60 = skel.fk(local60, root60)
-    # IMUs: measured foot frames and ankle centres; forearms and wrist centres (or the model's)
     feet_q = [fr.slerp(g[ANKLE[s]]) for s in range(2)]
     ankles = [fr.linear(b.ajc[s]) for s in range(2)]
-    if b.arms:
-        wrists = [fr.linear(_arm_centres(b, s)[2]) for s in range(2)]
-        fore_q = [fr.slerp(g[ELBOW[s]]) for s in range(2)]
-    else:
-        wrists = [pos_fk[:, WRIST[s]] for s in range(2)]
-        fore_q = [glob60[:, ELBOW[s]] for s in range(2)]
-    imu_ori = rot.quat_normalize(np.stack([fore_q[0], fore_q[1], feet_q[0], feet_q[1]], 1))
-    imu_acc = second_difference(np.stack([wrists[0], wrists[1], ankles[0], ankles[1]], 1), FPS)
+    imu_ori, imu_acc = _virtual_imus(b, g, fr, pos_fk, glob60, feet_q, ankles)
     contact60 = fr.nearest(contact)
     measured60 = fr.nearest(measured)
     fz60 = fr.linear(fz)
@@ -181,17 +230,7 @@ def lab_session(rec: LabRecording, marker_set: str | Path | None = None,
                         np.stack([fr.nearest(cop_w[:, s]) for s in range(2)], 1), com,
                         feet_q, ankles)
     events, truth_contact, event_source = _truth_events(rec, span, fr, contact60)
-    joint_pos = np.full((n, NUM_JOINTS, 3), np.nan)
-    joint_pos[:, 0] = root60
-    for s in range(2):
-        joint_pos[:, HIP[s]] = fr.linear(b.hjc[s])
-        joint_pos[:, KNEE[s]] = fr.linear(b.kjc[s])
-        joint_pos[:, ANKLE[s]] = ankles[s]
-        if b.arms:
-            sjc, ejc, wjc = _arm_centres(b, s)
-            joint_pos[:, SHOULDER[s]] = fr.linear(sjc)
-            joint_pos[:, ELBOW[s]] = fr.linear(ejc)
-            joint_pos[:, WRIST[s]] = fr.linear(wjc)
+    joint_pos = _joint_centres(b, fr, root60, ankles)
     lab_angles, lab_moments = _lab_outputs(rec, ms, span, fr)
     truth = {
         "truth_root_pos": root60,
@@ -207,14 +246,9 @@ def lab_session(rec: LabRecording, marker_set: str | Path | None = None,
     coverage = [round(100.0 * float(measured60[contact60[:, s], s].mean()), 1)
                 if contact60[:, s].any() else 0.0 for s in range(2)]
     devices = _devices(ms, b, coverage)
-    ground = (f"treadmill, belt {np.hypot(*belt[:2]):.2f} m/s removed" if belt.any()
-              else "overground")
-    notes = (f"imported from {Path(rec.source.split(' + ')[0]).name} ({ms.name}); {ground}; "
-             f"wrists {'from arm markers' if b.arms else 'SYNTHETIC (no arm markers)'}; "
-             f"events from {event_source}")
-    notes += "".join(f"; warning: {w}" for w in rec.warnings)
     meta = SessionMeta(subject=Subject(height_m=float(height), mass_kg=float(mass)),
-                       sample_rate_hz=FPS, devices=devices, notes=notes)
+                       sample_rate_hz=FPS, devices=devices,
+                       notes=_notes(rec, ms, b, belt, event_source))
     return Session(time=fr.times, imu_ori=imu_ori, imu_acc=imu_acc, insole_grf=grf,
                    insole_cop=cop, insole_contact=contact60.astype(float), meta=meta,
                    truth=truth)

@@ -159,10 +159,10 @@ def _deg(x: float) -> float:
     return math.radians(x)
 
 
-def resolve_gait(p: GaitParams, subject: Subject) -> GaitCycle:
-    """The gait cycle of GaitParams p walked by subject."""
+def _step(p: GaitParams, subject: Subject) -> tuple[float, float]:
+    """Step time (s) and length (m): the cadence given, from the stride length, or natural;
+    a step the subject cannot walk is an error."""
     v = p.speed
-    k = subject.height_m / TEMPLATE_HEIGHT
     if p.cadence is not None:
         cadence = p.cadence
     elif p.stride_length is not None:
@@ -171,12 +171,20 @@ def resolve_gait(p: GaitParams, subject: Subject) -> GaitCycle:
         cadence = natural_cadence(v, subject.height_m)
     step_time = 60.0 / cadence
     step_length = v * step_time
-    if step_length > 1.1 * k or step_length < 0.08:
+    if step_length > 1.1 * subject.height_m / TEMPLATE_HEIGHT or step_length < 0.08:
         raise ValueError(
             f"GaitParams give a step length of {step_length:.2f} m "
             f"(speed {v} m/s at {cadence:.0f} steps/min), not walkable by a "
             f"{subject.height_m:.2f} m subject"
         )
+    return step_time, step_length
+
+
+def resolve_gait(p: GaitParams, subject: Subject) -> GaitCycle:
+    """The gait cycle of GaitParams p walked by subject."""
+    v = p.speed
+    k = subject.height_m / TEMPLATE_HEIGHT
+    step_time, step_length = _step(p, subject)
     stance = p.stance_fraction or min(0.72, max(0.56, 0.615 - 0.055 * (v - 1.3)))
     hs = _deg(min(35.0, min(28.0, 8.0 + 10.0 * v) * p.heel_strike_scale))
     to = _deg(min(75.0, min(60.0, 25.0 + 22.0 * v) * p.toe_off_scale))

@@ -3,7 +3,8 @@
 Every import in services/, api/ and workers/ (module level and inside functions) is read with
 `ast`; a room is a package under services/ or one top-level module of it, or api/, workers/.
 The test fails on an import between rooms that RULES does not allow and on any circle of
-imports between rooms.
+imports between rooms. It also holds the size limits of the project: no module over
+MAX_MODULE_LINES lines and no function over MAX_FUNCTION_LINES.
 """
 
 from __future__ import annotations
@@ -142,3 +143,51 @@ def test_the_checks_see_a_circle_and_a_lazy_import(tmp_path: Path) -> None:
     assert set(edges) == {("alpha", "beta"), ("beta", "alpha")}
     assert cycles(edges) == [["alpha", "beta"]]
     assert cycles({("alpha", "beta"): []}) == []
+
+
+MAX_MODULE_LINES = 500
+MAX_FUNCTION_LINES = 80
+# Functions allowed over the limit, each with its reason; the list must stay exact (a listed
+# function that shrinks below the limit fails the test until it is taken off).
+LONG_FUNCTIONS = {
+    # Alembic revisions are frozen history: a revision is never edited once released
+    "services/store/migrations/versions/0001_initial_schema.py:upgrade",
+    # edited by the QP-base work in progress, split there
+    "services/dynamics/rollout.py:rollout",
+}
+
+
+def long_functions(root: Path, limit: int = MAX_FUNCTION_LINES) -> dict[str, int]:
+    """'path:name' -> length in lines (decorators excluded) of each function over `limit`."""
+    out = {}
+    for top in LAYERED:
+        for path in sorted((root / top).rglob("*.py")):
+            for node in ast.walk(ast.parse(path.read_text(), filename=str(path))):
+                if isinstance(node, ast.FunctionDef | ast.AsyncFunctionDef):
+                    n = node.end_lineno - node.lineno + 1
+                    if n > limit:
+                        out[f"{path.relative_to(root)}:{node.name}"] = n
+    return out
+
+
+def test_no_function_over_the_limit() -> None:
+    found = long_functions(ROOT)
+    new = {k: v for k, v in found.items() if k not in LONG_FUNCTIONS}
+    assert not new, f"functions over {MAX_FUNCTION_LINES} lines: {new}"
+    stale = sorted(LONG_FUNCTIONS - set(found))
+    assert not stale, f"within the limit now, take them off LONG_FUNCTIONS: {stale}"
+
+
+def test_no_module_over_the_limit() -> None:
+    big = {str(p.relative_to(ROOT)): n
+           for top in LAYERED for p in sorted((ROOT / top).rglob("*.py"))
+           if (n := len(p.read_text().splitlines())) > MAX_MODULE_LINES}
+    assert not big, f"modules over {MAX_MODULE_LINES} lines: {big}"
+
+
+def test_the_function_check_measures_lengths(tmp_path: Path) -> None:
+    (tmp_path / "services").mkdir()
+    body = "".join(f"    x{i} = {i}\n" for i in range(80))
+    (tmp_path / "services" / "m.py").write_text(
+        f"def short():\n    return 1\n\n\nclass C:\n    def long(self):\n{body}")
+    assert long_functions(tmp_path) == {"services/m.py:long": 81}
