@@ -9,6 +9,7 @@ from __future__ import annotations
 import json
 import platform
 import time
+from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
@@ -133,6 +134,85 @@ def save_weights(model: KinematicsNet, cfg: TrainConfig, out: Path, extra: dict)
     return file_sha256(out)
 
 
+def _summary(data: Path, out: Path, cfg: TrainConfig, files: tuple[int, int, int], frames: int,
+             state: TrainState, final: dict) -> dict:
+    """What the manifest records of a finished training (files: all, train, validation)."""
+    manifest_data = {}
+    mf = data / "manifest.json"
+    if mf.exists():
+        manifest_data = json.loads(mf.read_text())
+    summary = {
+        "file": out.name,
+        "training_data": {
+            "dir": str(data), "files": files[0], "train_files": files[1],
+            "val_files": files[2], "hours": round(frames / 60 / 3600, 3),
+            "generator": {k: manifest_data.get(k) for k in
+                          ("generator", "seed", "sequences", "seconds", "noise", "total_hours",
+                           "created")
+                          if k in manifest_data},
+        },
+        "config": asdict(cfg),
+        "epochs": state.epoch,
+        "wall_time_min": round(state.elapsed_s / 60, 2),
+        "machine": f"{platform.machine()}, {torch.get_num_threads()} threads",
+        "validation": final,
+        "history": state.history,
+    }
+    return summary
+
+
+def _resume(ckpt: Path, cfg: TrainConfig, model: KinematicsNet, opt: torch.optim.Optimizer
+            ) -> tuple[TrainState, dict, np.random.Generator]:
+    """Load a training checkpoint into model and opt (its settings checked against cfg) and
+    restore torch's random state; returns the state, the best weights and the sampler's rng."""
+    c = torch.load(ckpt, weights_only=False)
+    check_resumable(c["config"], asdict(cfg), RESUMABLE_OVERRIDES, ckpt)
+    model.load_state_dict(c["model"])
+    opt.load_state_dict(c["optimizer"])
+    state = TrainState(**c["state"])
+    torch.set_rng_state(c["torch_rng"])
+    return state, c["best"], c["rng"]
+
+
+def _record(state: TrainState, train_loss: float, val: dict, progress: bool) -> None:
+    """Append the epoch's record to the history (and print it with `progress`)."""
+    rec = {"phase": state.phase, "epoch": state.epoch, "train_loss": train_loss,
+           "elapsed_min": round(state.elapsed_s / 60, 2), **val}
+    state.history.append(rec)
+    if progress:
+        tqdm.write(json.dumps(rec))
+
+
+def _optimise(model: KinematicsNet, opt: torch.optim.Optimizer, sampler: WindowSampler,
+              cfg: TrainConfig, weights: dict[str, float], pre: bool) -> float:
+    """One optimiser step on a sampled batch (teacher-forced in pre-training); its loss."""
+    xb, yb = sampler.batch(cfg.batch)
+    x, y = torch.from_numpy(xb), split_targets(torch.from_numpy(yb))
+    out_ = model.forward_teacher(x, y, cfg.teacher_noise) if pre else model(x)
+    terms = loss_terms(out_, y, weights)
+    loss = sum(terms.values())
+    opt.zero_grad()
+    loss.backward()
+    torch.nn.utils.clip_grad_norm_(model.parameters(), 1.0)
+    opt.step()
+    return loss.item()
+
+
+def _next_phase(state: TrainState, cfg: TrainConfig, model: KinematicsNet,
+                opt: torch.optim.Optimizer, best_state: dict, val_loss: Callable[[], float]
+                ) -> None:
+    """End the phase: pre-training goes on to fine-tuning from its best weights at the
+    fine-tuning rate; fine-tuning ends the training."""
+    if state.phase == "pretrain":
+        state.phase, state.bad_epochs = "finetune", 0
+        model.load_state_dict(best_state)
+        state.best_val = val_loss()
+        for g in opt.param_groups:
+            g["lr"] = cfg.finetune_lr
+    else:
+        state.phase = "done"
+
+
 def train(data: Path, out: Path, cfg: TrainConfig, progress: bool = True,
           manifest_name: str | None = "kinematics") -> dict:
     """Train (or resume) and write `out`; returns the summary stored in the manifest."""
@@ -154,14 +234,7 @@ def train(data: Path, out: Path, cfg: TrainConfig, progress: bool = True,
     best_state = {k: v.clone() for k, v in model.state_dict().items()}
     ckpt = out.with_suffix(".ckpt")
     if ckpt.exists():
-        c = torch.load(ckpt, weights_only=False)
-        check_resumable(c["config"], asdict(cfg), RESUMABLE_OVERRIDES, ckpt)
-        model.load_state_dict(c["model"])
-        opt.load_state_dict(c["optimizer"])
-        state = TrainState(**c["state"])
-        best_state = c["best"]
-        rng = c["rng"]
-        torch.set_rng_state(c["torch_rng"])
+        state, best_state, rng = _resume(ckpt, cfg, model, opt)
 
     def save_ckpt() -> None:
         save_atomic({"config": asdict(cfg), "model": model.state_dict(),
@@ -182,16 +255,8 @@ def train(data: Path, out: Path, cfg: TrainConfig, progress: bool = True,
                    desc=f"{state.phase} epoch {state.epoch + 1}")
         run = 0.0
         for _ in bar:
-            xb, yb = sampler.batch(cfg.batch)
-            x, y = torch.from_numpy(xb), split_targets(torch.from_numpy(yb))
-            out_ = model.forward_teacher(x, y, cfg.teacher_noise) if pre else model(x)
-            terms = loss_terms(out_, y, weights)
-            loss = sum(terms.values())
-            opt.zero_grad()
-            loss.backward()
-            torch.nn.utils.clip_grad_norm_(model.parameters(), 1.0)
-            opt.step()
-            run = 0.98 * run + 0.02 * loss.item() if run else loss.item()
+            loss = _optimise(model, opt, sampler, cfg, weights, pre)
+            run = 0.98 * run + 0.02 * loss if run else loss
             bar.set_postfix(loss=f"{run:.4f}")
             if time.monotonic() - last_ckpt > cfg.checkpoint_minutes * 60:
                 state.elapsed_s = time.monotonic() - t_start
@@ -200,11 +265,7 @@ def train(data: Path, out: Path, cfg: TrainConfig, progress: bool = True,
         state.epoch += 1
         val = validate(model, val_seqs, weights)
         state.elapsed_s = time.monotonic() - t_start
-        rec = {"phase": state.phase, "epoch": state.epoch, "train_loss": run,
-               "elapsed_min": round(state.elapsed_s / 60, 2), **val}
-        state.history.append(rec)
-        if progress:
-            tqdm.write(json.dumps(rec))
+        _record(state, run, val, progress)
         if val["loss"] < state.best_val:
             state.best_val, state.bad_epochs = val["loss"], 0
             best_state = {k: v.clone() for k, v in model.state_dict().items()}
@@ -214,40 +275,15 @@ def train(data: Path, out: Path, cfg: TrainConfig, progress: bool = True,
         over_time = state.elapsed_s > budget * (cfg.pretrain_share if pre else 1.0)
         if (state.bad_epochs >= cfg.patience or over_time
                 or phase_epochs >= (cfg.pretrain_epochs if pre else cfg.finetune_epochs)):
-            if pre:
-                state.phase, state.bad_epochs = "finetune", 0
-                model.load_state_dict(best_state)
-                state.best_val = validate(model, val_seqs, weights)["loss"]
-                for g in opt.param_groups:
-                    g["lr"] = cfg.finetune_lr
-            else:
-                state.phase = "done"
+            _next_phase(state, cfg, model, opt, best_state, lambda: validate(
+                model, val_seqs, weights)["loss"])
         save_ckpt()
         last_ckpt = time.monotonic()
 
     model.load_state_dict(best_state)
     final = validate(model, val_seqs, weights)
-    manifest_data = {}
-    mf = data / "manifest.json"
-    if mf.exists():
-        manifest_data = json.loads(mf.read_text())
-    summary = {
-        "file": out.name,
-        "training_data": {
-            "dir": str(data), "files": len(seqs), "train_files": len(train_seqs),
-            "val_files": len(val_seqs), "hours": round(frames / 60 / 3600, 3),
-            "generator": {k: manifest_data.get(k) for k in
-                          ("generator", "seed", "sequences", "seconds", "noise", "total_hours",
-                           "created")
-                          if k in manifest_data},
-        },
-        "config": asdict(cfg),
-        "epochs": state.epoch,
-        "wall_time_min": round(state.elapsed_s / 60, 2),
-        "machine": f"{platform.machine()}, {torch.get_num_threads()} threads",
-        "validation": final,
-        "history": state.history,
-    }
+    summary = _summary(data, out, cfg, (len(seqs), len(train_seqs), len(val_seqs)), frames,
+                       state, final)
     summary["sha256"] = save_weights(model, cfg, out, summary)
     if manifest_name:
         update_entry(out.parent, manifest_name,
