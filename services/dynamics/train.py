@@ -13,7 +13,7 @@ import csv
 import functools
 import platform
 import time
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -194,6 +194,204 @@ def adapt_lr(opt: torch.optim.Optimizer, approx_kl: float, cfg: DynamicsTrainCon
     return float(opt.param_groups[0]["lr"])
 
 
+LOG_FIELDS = ["iteration", "samples", "elapsed_s", "samples_per_s", "mean_return",
+              "mean_episode_len", "imitation", "amp_reward", "power", "disc_acc", "disc_loss",
+              "policy_loss", "value_loss", "approx_kl", "clip_frac", "action_std", "lr"]
+
+
+def _tracking_config(cfg: DynamicsTrainConfig) -> TrackingConfig:
+    return TrackingConfig(episode_frames=cfg.episode_frames, angle_noise=cfg.angle_noise,
+                          fall_distance=cfg.fall_distance, min_root_height=cfg.min_root_height,
+                          vel_noise=cfg.vel_noise, power_weight=cfg.power_weight,
+                          control=cfg.control, anchor_xy=cfg.anchor_xy,
+                          root_vel_reward=cfg.root_vel_reward)
+
+
+@dataclass
+class _Nets:
+    """The policy, the discriminator and their optimisers."""
+
+    model: ActorCritic
+    disc: Discriminator
+    opt: torch.optim.Optimizer
+    dopt: torch.optim.Optimizer
+
+
+@dataclass
+class _Progress:
+    """What a checkpoint carries besides the networks: iterations, samples, training time,
+    the sampler's generator and the last log record."""
+
+    rng: np.random.Generator
+    it: int = 0
+    samples: int = 0
+    elapsed: float = 0.0
+    rec: dict = field(default_factory=dict)
+
+
+def _resume(ckpt: Path, cfg: DynamicsTrainConfig, nets: _Nets) -> _Progress:
+    """Load a training checkpoint (its settings checked against cfg) into nets and restore
+    torch's random state."""
+    c = torch.load(ckpt, weights_only=False)
+    check_resumable(c["config"], cfg.as_dict(), RESUMABLE_OVERRIDES, ckpt, LEGACY_DEFAULTS)
+    nets.model.load_state_dict(c["model"])
+    nets.disc.load_state_dict(c["disc"])
+    nets.opt.load_state_dict(c["opt"])
+    nets.dopt.load_state_dict(c["dopt"])
+    torch.set_rng_state(c["torch_rng"])
+    return _Progress(rng=c["rng"], it=c["iteration"], samples=c["samples"],
+                     elapsed=c["elapsed_s"], rec=c.get("last_log", {}))
+
+
+def _save_ckpt(ckpt: Path, cfg: DynamicsTrainConfig, nets: _Nets, prog: _Progress) -> None:
+    save_atomic({"config": cfg.as_dict(), "model": nets.model.state_dict(),
+                 "disc": nets.disc.state_dict(), "opt": nets.opt.state_dict(),
+                 "dopt": nets.dopt.state_dict(), "iteration": prog.it, "samples": prog.samples,
+                 "elapsed_s": prog.elapsed, "rng": prog.rng, "torch_rng": torch.get_rng_state(),
+                 "last_log": prog.rec}, ckpt)
+
+
+class _Collector:
+    """The environments' running state across iterations (observations, the AMP windows,
+    episode returns) and the horizon-long rollout of one iteration."""
+
+    def __init__(self, obs: np.ndarray, n: int) -> None:
+        self.obs = obs
+        self.hist = np.zeros((n, WINDOW, FRAME_DIM), np.float32)
+        self.fresh = np.ones(n, bool)
+        self.ep_ret, self.ep_len = np.zeros(n), np.zeros(n)
+        self.done_ret: list[float] = []
+        self.done_len: list[float] = []
+
+    def collect(self, venv: Any, model: ActorCritic, disc: Discriminator,
+                cfg: DynamicsTrainConfig) -> tuple[Rollout, np.ndarray, dict[str, float]]:
+        """cfg.horizon steps of every environment: the PPO rollout, the AMP windows the policy
+        made (the discriminator's fakes) and the mean imitation, AMP reward and power."""
+        N = self.fresh.shape[0]
+        buf: dict[str, list] = {k: [] for k in ("obs", "act", "logp", "val", "rew", "done",
+                                                 "term", "nval", "fake")}
+        imit, ampr, pw = [], [], []
+        for _ in range(cfg.horizon):
+            a, logp, v = model.act(torch.as_tensor(self.obs))
+            step = venv.step(model.residual(a).numpy().astype(np.float64))
+            feats = amp_features(step.info)
+            self.hist = np.roll(self.hist, -1, axis=1)
+            self.hist[:, -1] = feats
+            self.hist[self.fresh] = feats[self.fresh][:, None]
+            win = self.hist.reshape(N, -1)
+            r_amp = disc.reward(torch.as_tensor(win)).numpy()
+            reward = np.where(step.info["unstable"], 0.0, cfg.task_weight
+                              * step.info["reward_task"] + cfg.amp_weight * r_amp)
+            done = step.done
+            nval = np.zeros(N)
+            if done.any():
+                with torch.no_grad():
+                    nval[done] = model.distribution(
+                        torch.as_tensor(step.final_obs[done]))[1].numpy()
+            for k, x in (("obs", self.obs), ("act", a.numpy()), ("logp", logp.numpy()),
+                         ("val", v.numpy()), ("rew", reward), ("done", done),
+                         ("term", step.terminated), ("nval", nval), ("fake", win)):
+                buf[k].append(np.asarray(x))
+            imit.append(step.info["imitation"].mean())
+            ampr.append(r_amp.mean())
+            pw.append(step.info["power"].mean())
+            self._episodes(reward, done)
+            self.fresh = done.copy()
+            self.obs = step.obs
+        with torch.no_grad():
+            last_v = model.distribution(torch.as_tensor(self.obs))[1].numpy()
+        roll = Rollout(obs=np.stack(buf["obs"]), actions=np.stack(buf["act"]),
+                       logp=np.stack(buf["logp"]), values=np.stack(buf["val"]),
+                       rewards=np.stack(buf["rew"]), dones=np.stack(buf["done"]).astype(float),
+                       terminal=np.stack(buf["term"]).astype(float), last_values=last_v,
+                       next_values=np.stack(buf["nval"]))
+        fake = np.stack(buf["fake"]).reshape(-1, self.hist.shape[1] * self.hist.shape[2])
+        return roll, fake, {"imitation": float(np.mean(imit)),
+                            "amp_reward": float(np.mean(ampr)), "power": float(np.mean(pw))}
+
+    def _episodes(self, reward: np.ndarray, done: np.ndarray) -> None:
+        self.ep_ret += reward
+        self.ep_len += 1
+        for i in np.flatnonzero(done):
+            self.done_ret.append(self.ep_ret[i])
+            self.done_len.append(self.ep_len[i])
+            self.ep_ret[i] = self.ep_len[i] = 0
+
+    def means(self) -> dict[str, float]:
+        """Mean return and length of the last 100 finished episodes (NaN before the first)."""
+        return {"mean_return": (float(np.mean(self.done_ret[-100:])) if self.done_ret
+                                else float("nan")),
+                "mean_episode_len": (float(np.mean(self.done_len[-100:])) if self.done_len
+                                     else float("nan"))}
+
+
+def _update_disc(nets: _Nets, fake: np.ndarray, real: RealMotion, rng: np.random.Generator,
+                 cfg: DynamicsTrainConfig) -> dict[str, float]:
+    """cfg.disc_updates discriminator steps on the policy's windows against real motion."""
+    dstats: dict[str, float] = {}
+    for _ in range(cfg.disc_updates):
+        fb = fake[rng.choice(fake.shape[0], size=min(cfg.disc_batch, fake.shape[0]))]
+        rb = real.sample(fb.shape[0])
+        nets.disc.norm.update(torch.as_tensor(np.concatenate([rb, fb])))
+        dl, dstats = nets.disc.loss(torch.as_tensor(rb), torch.as_tensor(fb))
+        nets.dopt.zero_grad()
+        dl.backward()
+        nets.dopt.step()
+    return dstats
+
+
+def _update_policy(nets: _Nets, roll: Rollout, ppo: PPOConfig, rng: np.random.Generator,
+                   cfg: DynamicsTrainConfig) -> dict[str, float]:
+    """The PPO update, the learning rate adapted to its KL, then the observation normaliser
+    (after the update: the ratios in it compare policies under one normalisation)."""
+    pstats = update(nets.model, nets.opt, roll, ppo, rng)
+    adapt_lr(nets.opt, pstats["approx_kl"], cfg)
+    nets.model.norm.update(torch.as_tensor(roll.obs.reshape(-1, roll.obs.shape[-1])))
+    return pstats
+
+
+def _log_record(prog: _Progress, samples_per_s: float, episodes: dict[str, float],
+                dstats: dict[str, float], pstats: dict[str, float], nets: _Nets) -> dict:
+    """One iteration's line of the CSV log (LOG_FIELDS)."""
+    return {"iteration": prog.it, "samples": prog.samples, "elapsed_s": round(prog.elapsed, 1),
+            "samples_per_s": round(samples_per_s, 1), **episodes,
+            "disc_acc": dstats.get("disc_acc", float("nan")),
+            "disc_loss": dstats.get("disc_loss", float("nan")),
+            "action_std": nets.model.log_std.detach().exp().mean().item(),
+            "lr": nets.opt.param_groups[0]["lr"], **pstats}
+
+
+def _open_log(path: Path, fresh: bool) -> tuple[Any, csv.DictWriter]:
+    """The CSV log: a new file (with its header) for a fresh run or a missing log, else
+    appended to."""
+    new_log = not path.exists() or fresh
+    f = path.open("w" if new_log else "a", newline="")
+    log = csv.DictWriter(f, fieldnames=LOG_FIELDS)
+    if new_log:
+        log.writeheader()
+    return f, log
+
+
+def _summary(data: Path, out: Path, cfg: DynamicsTrainConfig, refs: list[Reference],
+             kinematics_weights: Path, prog: _Progress, warm: dict | None) -> dict:
+    """What the manifest records of a finished training."""
+    return {
+        "file": out.name,
+        "training_data": {"dir": str(data), "sequences": len(refs),
+                          "hours": round(sum(r.num_frames for r in refs) / 60 / 3600, 3)},
+        "kinematics_sha256": file_sha256(kinematics_weights),
+        "config": cfg.as_dict(),
+        "iterations": prog.it,
+        "samples": prog.samples,
+        "wall_time_min": round(prog.elapsed / 60, 2),
+        "warm_start": warm,
+        "total_training_min": round(prog.elapsed / 60
+                                    + (warm or {}).get("total_training_min", 0.0), 2),
+        "machine": f"{platform.machine()}, {cfg.workers} env workers",
+        "last_log": {k: prog.rec.get(k) for k in LOG_FIELDS},
+    }
+
+
 def train(data: Path, out: Path, cfg: DynamicsTrainConfig, kinematics_weights: Path,
           progress: bool = True, manifest_name: str | None = "dynamics") -> dict:
     """Train (or resume) DynamicsNet and write `out`; returns the manifest summary."""
@@ -205,171 +403,64 @@ def train(data: Path, out: Path, cfg: DynamicsTrainConfig, kinematics_weights: P
     rng = np.random.default_rng(cfg.seed)
     refs = build_references(data, cfg.sequences, kinematics_weights, cfg.odometry)
     real = RealMotion(refs, np.random.default_rng(cfg.seed + 1))
-    tcfg = TrackingConfig(episode_frames=cfg.episode_frames, angle_noise=cfg.angle_noise,
-                          fall_distance=cfg.fall_distance, min_root_height=cfg.min_root_height,
-                          vel_noise=cfg.vel_noise, power_weight=cfg.power_weight,
-                          control=cfg.control, anchor_xy=cfg.anchor_xy,
-                          root_vel_reward=cfg.root_vel_reward)
     factory = functools.partial(_subset_env, refs=refs, envs=cfg.envs, seed=cfg.seed,
-                                config=tcfg)
+                                config=_tracking_config(cfg))
     venv = VecEnv(factory, cfg.envs, num_workers=cfg.workers)
     obs_dim, act_dim = venv.get_attr("obs_dim")[0], venv.get_attr("act_dim")[0]
 
     model = ActorCritic(obs_dim, act_dim, tuple(cfg.hidden), cfg.init_log_std,
                         cfg.max_residual, map_dim=MAP_DIM)
     disc = Discriminator(tuple(cfg.disc_hidden))
-    opt = torch.optim.Adam(model.parameters(), lr=cfg.lr)
-    dopt = torch.optim.Adam(disc.parameters(), lr=cfg.disc_lr)
+    nets = _Nets(model, disc, torch.optim.Adam(model.parameters(), lr=cfg.lr),
+                 torch.optim.Adam(disc.parameters(), lr=cfg.disc_lr))
     ppo = PPOConfig(lr=cfg.lr, epochs=cfg.ppo_epochs, minibatches=cfg.minibatches)
-    it, samples, elapsed = 0, 0, 0.0
-    rec: dict = {}
+    prog = _Progress(rng=rng)
     ckpt = out.with_suffix(".ckpt")
     warm = _warm_start(Path(cfg.init_from), model, disc) if cfg.init_from else None
     log_path = out.with_suffix(".log.csv")
     out.parent.mkdir(parents=True, exist_ok=True)
     if ckpt.exists():
-        c = torch.load(ckpt, weights_only=False)  # resuming: the warm start is in it already
-        check_resumable(c["config"], cfg.as_dict(), RESUMABLE_OVERRIDES, ckpt, LEGACY_DEFAULTS)
-        model.load_state_dict(c["model"])
-        disc.load_state_dict(c["disc"])
-        opt.load_state_dict(c["opt"])
-        dopt.load_state_dict(c["dopt"])
-        it, samples, elapsed, rng = c["iteration"], c["samples"], c["elapsed_s"], c["rng"]
-        torch.set_rng_state(c["torch_rng"])
-        rec = c.get("last_log", {})
+        prog = _resume(ckpt, cfg, nets)  # resuming: the warm start is in it already
 
-    def save_ckpt() -> None:
-        save_atomic({"config": cfg.as_dict(), "model": model.state_dict(),
-                     "disc": disc.state_dict(), "opt": opt.state_dict(),
-                     "dopt": dopt.state_dict(), "iteration": it, "samples": samples,
-                     "elapsed_s": elapsed, "rng": rng, "torch_rng": torch.get_rng_state(),
-                     "last_log": rec}, ckpt)
-
-    fields = ["iteration", "samples", "elapsed_s", "samples_per_s", "mean_return",
-              "mean_episode_len", "imitation", "amp_reward", "power", "disc_acc", "disc_loss",
-              "policy_loss", "value_loss", "approx_kl", "clip_frac", "action_std", "lr"]
-    new_log = not log_path.exists() or it == 0
-    log_f = log_path.open("w" if new_log else "a", newline="")
-    log = csv.DictWriter(log_f, fieldnames=fields)
-    if new_log:
-        log.writeheader()
+    log_f, log = _open_log(log_path, prog.it == 0)
 
     N, H = cfg.envs, cfg.horizon
-    obs = venv.reset()
-    hist = np.zeros((N, WINDOW, FRAME_DIM), np.float32)
-    fresh = np.ones(N, bool)
-    ep_ret, ep_len = np.zeros(N), np.zeros(N)
-    done_ret: list[float] = []
-    done_len: list[float] = []
-    t_start = time.monotonic() - elapsed
+    col = _Collector(venv.reset(), N)
+    t_start = time.monotonic() - prog.elapsed
     last_ckpt = time.monotonic()
     bar = tqdm(disable=not progress, desc="dynamics", unit="it")
     while True:
-        elapsed = time.monotonic() - t_start
-        if elapsed > cfg.minutes * 60 or (cfg.max_iterations and it >= cfg.max_iterations):
+        prog.elapsed = time.monotonic() - t_start
+        if prog.elapsed > cfg.minutes * 60 or (cfg.max_iterations
+                                               and prog.it >= cfg.max_iterations):
             break
         t_it = time.monotonic()
-        buf = {k: [] for k in ("obs", "act", "logp", "val", "rew", "done", "term", "nval",
-                               "fake")}
-        imit, ampr, pw = [], [], []
-        for _ in range(H):
-            ot = torch.as_tensor(obs)
-            a, logp, v = model.act(ot)
-            step = venv.step(model.residual(a).numpy().astype(np.float64))
-            feats = amp_features(step.info)
-            hist = np.roll(hist, -1, axis=1)
-            hist[:, -1] = feats
-            hist[fresh] = feats[fresh][:, None]
-            win = hist.reshape(N, -1)
-            r_amp = disc.reward(torch.as_tensor(win)).numpy()
-            r_task = step.info["reward_task"]
-            reward = np.where(step.info["unstable"], 0.0,
-                              cfg.task_weight * r_task + cfg.amp_weight * r_amp)
-            done = step.done
-            nval = np.zeros(N)
-            if done.any():
-                with torch.no_grad():
-                    nval[done] = model.distribution(
-                        torch.as_tensor(step.final_obs[done]))[1].numpy()
-            for k, x in (("obs", obs), ("act", a.numpy()), ("logp", logp.numpy()),
-                         ("val", v.numpy()), ("rew", reward), ("done", done),
-                         ("term", step.terminated), ("nval", nval), ("fake", win)):
-                buf[k].append(np.asarray(x))
-            imit.append(step.info["imitation"].mean())
-            ampr.append(r_amp.mean())
-            pw.append(step.info["power"].mean())
-            ep_ret += reward
-            ep_len += 1
-            for i in np.flatnonzero(done):
-                done_ret.append(ep_ret[i])
-                done_len.append(ep_len[i])
-                ep_ret[i] = ep_len[i] = 0
-            fresh = done.copy()
-            obs = step.obs
-        with torch.no_grad():
-            last_v = model.distribution(torch.as_tensor(obs))[1].numpy()
-        roll = Rollout(obs=np.stack(buf["obs"]), actions=np.stack(buf["act"]),
-                       logp=np.stack(buf["logp"]), values=np.stack(buf["val"]),
-                       rewards=np.stack(buf["rew"]), dones=np.stack(buf["done"]).astype(float),
-                       terminal=np.stack(buf["term"]).astype(float), last_values=last_v,
-                       next_values=np.stack(buf["nval"]))
+        roll, fake, means = col.collect(venv, model, disc, cfg)
         torch.set_num_threads(cfg.update_threads)  # the env workers idle during updates
-        fake = np.stack(buf["fake"]).reshape(-1, hist.shape[1] * hist.shape[2])
-        dstats: dict[str, float] = {}
-        for _ in range(cfg.disc_updates):
-            fb = fake[rng.choice(fake.shape[0], size=min(cfg.disc_batch, fake.shape[0]))]
-            rb = real.sample(fb.shape[0])
-            disc.norm.update(torch.as_tensor(np.concatenate([rb, fb])))
-            dl, dstats = disc.loss(torch.as_tensor(rb), torch.as_tensor(fb))
-            dopt.zero_grad()
-            dl.backward()
-            dopt.step()
-        pstats = update(model, opt, roll, ppo, rng)
-        adapt_lr(opt, pstats["approx_kl"], cfg)
-        # after the update: the ratios above compare policies under one normalisation
-        model.norm.update(torch.as_tensor(roll.obs.reshape(-1, obs_dim)))
+        dstats = _update_disc(nets, fake, real, prog.rng, cfg)
+        pstats = _update_policy(nets, roll, ppo, prog.rng, cfg)
         torch.set_num_threads(1)
-        it += 1
-        samples += N * H
-        elapsed = time.monotonic() - t_start
-        rec = {"iteration": it, "samples": samples, "elapsed_s": round(elapsed, 1),
-               "samples_per_s": round(N * H / (time.monotonic() - t_it), 1),
-               "mean_return": float(np.mean(done_ret[-100:])) if done_ret else float("nan"),
-               "mean_episode_len": float(np.mean(done_len[-100:])) if done_len else float("nan"),
-               "imitation": float(np.mean(imit)), "amp_reward": float(np.mean(ampr)),
-               "power": float(np.mean(pw)), "disc_acc": dstats.get("disc_acc", float("nan")),
-               "disc_loss": dstats.get("disc_loss", float("nan")),
-               "action_std": model.log_std.detach().exp().mean().item(),
-               "lr": opt.param_groups[0]["lr"], **pstats}
-        log.writerow({k: rec.get(k) for k in fields})
+        prog.it += 1
+        prog.samples += N * H
+        prog.elapsed = time.monotonic() - t_start
+        prog.rec = _log_record(prog, N * H / (time.monotonic() - t_it),
+                               {**col.means(), **means}, dstats, pstats, nets)
+        log.writerow({k: prog.rec.get(k) for k in LOG_FIELDS})
         log_f.flush()
+        rec = prog.rec
         bar.update(1)
         bar.set_postfix(ret=f"{rec['mean_return']:.2f}", len=f"{rec['mean_episode_len']:.0f}",
                         sps=f"{rec['samples_per_s']:.0f}", dacc=f"{rec['disc_acc']:.2f}")
         if time.monotonic() - last_ckpt > cfg.checkpoint_minutes * 60:
-            save_ckpt()
+            _save_ckpt(ckpt, cfg, nets, prog)
             last_ckpt = time.monotonic()
-    save_ckpt()
+    _save_ckpt(ckpt, cfg, nets, prog)
     venv.close()
     log_f.close()
     bar.close()
 
     out.parent.mkdir(parents=True, exist_ok=True)
-    summary = {
-        "file": out.name,
-        "training_data": {"dir": str(data), "sequences": len(refs),
-                          "hours": round(sum(r.num_frames for r in refs) / 60 / 3600, 3)},
-        "kinematics_sha256": file_sha256(kinematics_weights),
-        "config": cfg.as_dict(),
-        "iterations": it,
-        "samples": samples,
-        "wall_time_min": round(elapsed / 60, 2),
-        "warm_start": warm,
-        "total_training_min": round(elapsed / 60 + (warm or {}).get("total_training_min", 0.0),
-                                    2),
-        "machine": f"{platform.machine()}, {cfg.workers} env workers",
-        "last_log": {k: rec.get(k) for k in fields},
-    }
+    summary = _summary(data, out, cfg, refs, kinematics_weights, prog, warm)
     save_atomic({"kind": "dynamics", "policy_config": model.config,
                  "controller": cfg.control.as_dict(),
                  "disc_config": disc.config, "policy": model.state_dict(),

@@ -187,7 +187,7 @@ def test_no_module_over_the_limit() -> None:
 
 def test_the_function_check_measures_lengths(tmp_path: Path) -> None:
     (tmp_path / "services").mkdir()
-    body = "".join(f"    x{i} = {i}\n" for i in range(80))
+    body = "".join(f"        x{i} = {i}\n" for i in range(80))
     (tmp_path / "services" / "m.py").write_text(
         f"def short():\n    return 1\n\n\nclass C:\n    def long(self):\n{body}")
     assert long_functions(tmp_path) == {"services/m.py:long": 81}
