@@ -58,7 +58,7 @@ FRICTION = 0.7  # pyramid coefficient, under the floor's 1.0 (the pyramid is ins
 MIN_CORNER_FORCE_N = 5.0
 SOLE_INSET = 0.10
 LIMIT_MARGIN = 0.03  # rad kept from every joint limit
-FLAT_COS = math.cos(math.radians(5.0))  # a stance foot tilted less than this is flat
+FLAT_COS = math.cos(math.radians(8.0))  # a stance foot tilted less than 8° is flat
 # a flat stance foot is down on its whole sole when both boxes reach within this of the floor
 # (the soft contacts leave a box that carries little load a millimetre or two above it)
 SOLE_GAP_M = 0.005
@@ -67,6 +67,7 @@ CAPTURE_MAX_M = 0.30
 # a foot the plan puts in stance that is off the floor is driven below it at this speed
 SEEK_DEPTH_M = 0.02
 SEEK_MPS = 0.2
+ORI_GAIN = 0.25  # share of the swing position gain the swing foot's orientation gets
 MAX_CORNER_FORCE = 20.0  # quarter body weights
 _EQ = 5  # daqp's sense flag of an equality row
 _BIG = 1e9
@@ -313,10 +314,18 @@ class WholeBodyController:
         hi[self.hinge_v] = np.maximum(0.0, k * (self.q_hi - q - v * dt))
         return lo, hi
 
-    def reset(self) -> None:
-        """Forget the feet's contact history (after the humanoid is put somewhere new)."""
+    def reset(self, plan: ContactPlan | None = None, t: int = 0) -> None:
+        """Forget the feet's contact history (after the humanoid is put somewhere new); with
+        the plan and the frame it was put at, its horizontal offset from the plan's balanced
+        root becomes the targets' shift, so the first steps after a reset do not pull it back
+        across the floor."""
         self._supported = set()
         self.footholds.reset()
+        if plan is not None:
+            if self._plan is not plan:
+                self.prepare(plan)
+            root = plan.root_pos[t, :2] + self._root_shift[t, :2]
+            self.footholds.start_at(self.d.qpos[0:2] - root)
 
     def prepare(self, plan: ContactPlan) -> None:
         """The plan's centre-of-mass path (mj_comPos of each frame's pose on its root path,
@@ -476,7 +485,7 @@ class WholeBodyController:
                + g.swing_kd * (vel_t - vel[:3]))
         R = d.xmat[body].reshape(3, 3)
         e = self._rot_error(plan.foot_quat[t, side], d.xquat[body], R)
-        ang = g.swing_kp * 0.25 * e - g.swing_kd * 0.5 * vel[3:]
+        ang = g.swing_kp * ORI_GAIN * e - g.swing_kd * math.sqrt(ORI_GAIN) * vel[3:]
         return np.concatenate([lin, ang])
 
 
