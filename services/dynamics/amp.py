@@ -9,12 +9,17 @@ real samples; reward max(0, 1 − ¼(d − 1)²); probability of "real" = clip((
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
 import torch
 from torch import nn
 
 from services.body import rotations as rot
 from services.dynamics.policy import RunningNorm, mlp
+
+if TYPE_CHECKING:
+    from services.dynamics.reference import Reference
 
 WINDOW = 10
 KEY_BODIES = (7, 8, 20, 21)  # ankles, wrists
@@ -85,3 +90,22 @@ class Discriminator(nn.Module):
     def probability(self, x: torch.Tensor) -> torch.Tensor:
         """Probability that the window is reference motion (for fall detection)."""
         return ((self(x) + 1) / 2).clamp(0.0, 1.0)
+
+
+class RealMotion:
+    """Windows of reference (truth) motion: the discriminator's positive samples."""
+
+    def __init__(self, refs: list[Reference], rng: np.random.Generator) -> None:
+        self.frames = [r.amp_frames() for r in refs]
+        self.rng = rng
+        lens = np.array([max(f.shape[0] - WINDOW + 1, 0) for f in self.frames], float)
+        self.p = lens / lens.sum()
+
+    def sample(self, n: int) -> np.ndarray:
+        refs = self.rng.choice(len(self.frames), size=n, p=self.p)
+        out = []
+        for i in refs:
+            f = self.frames[i]
+            a = int(self.rng.integers(0, f.shape[0] - WINDOW + 1))
+            out.append(f[a:a + WINDOW].reshape(-1))
+        return np.stack(out)

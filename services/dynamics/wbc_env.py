@@ -20,21 +20,18 @@ from functools import cached_property
 import numpy as np
 
 from services.dynamics.contact_plan import ContactPlan, build_plan
-from services.dynamics.env import (
-    CONTROL_HZ,
+from services.dynamics.env import CONTROL_HZ, OBS_DIM, PHYSICS_HZ, HumanoidEnv
+from services.dynamics.reference import Reference
+from services.dynamics.rewards import (
     IMITATION_WEIGHTS,
-    OBS_DIM,
-    PHYSICS_HZ,
     ROOT_VEL_WEIGHTS,
-    HumanoidEnv,
-    TrackingConfig,
     has_fallen,
     imitation_errors,
     imitation_reward,
     power,
 )
-from services.dynamics.reference import Reference
 from services.dynamics.terrain import Terrain
+from services.dynamics.tracking import TrackingConfig
 from services.dynamics.wbc import WholeBodyController
 from services.dynamics.wbc_config import ACTION_DIM, ACTION_LAYOUT, WbcResidual
 

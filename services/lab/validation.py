@@ -30,11 +30,9 @@ zero-velocity-updated foot path is shown beside it as the raw sensors' reference
 
 from __future__ import annotations
 
-import math
 import tempfile
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
 
@@ -44,7 +42,7 @@ from services.analysis import clinical_angles as ca
 from services.analysis.events import SIDES, detect_events, match_events
 from services.analysis.gait import analyse
 from services.analysis.metrics import align_xy
-from services.result import Result
+from services.result import Result, SubjectSize
 from services.sensors.format import SESSION_ARRAYS, Session, write_session
 from services.signals import GRAVITY, contact_runs, lowpass
 
@@ -229,7 +227,7 @@ def score(session: Session, pred: dict[str, np.ndarray]) -> dict[str, Any]:
     """Scores of the platform's arrays `pred` against a lab session's truth."""
     t = session.truth
     fps = session.fps
-    subject = session.meta.subject
+    subject = SubjectSize(session.meta.subject.height_m, session.meta.subject.mass_kg)
     T = min(len(pred["root_pos"]), len(t["truth_root_pos"]))
     out: dict[str, Any] = {"frames": T, "duration_s": round(T / fps, 2)}
     root = np.asarray(pred["root_pos"][:T], float)
@@ -431,216 +429,3 @@ def evaluate(recordings: list[Recording],
 
 def _slug(name: str) -> str:
     return "".join(c if c.isalnum() else "_" for c in name)
-
-
-def _fmt(v: Any, digits: int = 1) -> str:
-    if v is None or (isinstance(v, float) and not math.isfinite(v)):
-        return "—"
-    if isinstance(v, float):
-        return f"{v:.{digits}f}"
-    return str(v)
-
-
-def _check(v: Any, limit: float) -> str:
-    return "—" if v is None else ("pass" if v <= limit else "FAIL")
-
-
-def _summary(rows: list[Row]) -> list[str]:
-    """A few sentences drawn from the scores: the control against the real recordings."""
-    real = [r for r in rows if r.recording.kind not in ("control", "gaitmap") and not r.error]
-    ctrl = [r for r in rows if r.recording.kind == "control" and not r.error]
-    out = ["## Summary", ""]
-    for key, what in (("speed_err_pct", "walking speed"),
-                      ("stride_length_err_pct", "stride length"),
-                      ("cadence_err_pct", "cadence")):
-        vals = [r.scores[key] for r in real if r.scores.get(key) is not None]
-        if not vals:
-            continue
-        text = f"* {what}: error {min(vals):.1f}–{max(vals):.1f} % on the real recordings"
-        if ctrl and ctrl[0].scores.get(key) is not None:
-            text += f", {ctrl[0].scores[key]:.1f} % on the synthetic control"
-        out.append(text + f" (limit {ACCEPTANCE[key]:g} %).")
-    for key, what in (("ic_err_ms", "initial contact"), ("to_err_ms", "toe off")):
-        vals = [r.scores[key] for r in real if r.scores.get(key) is not None]
-        if vals:
-            out.append(f"* {what} timing: {min(vals):.0f}–{max(vals):.0f} ms mean error "
-                       f"(limit {ACCEPTANCE[key]:g} ms).")
-    means = {key: [float(np.mean(v)) for r in real if (v := _over_starts(r, key))]
-             for key in SPREAD_KEYS}
-    if any(r.starts for r in real) and all(means.values()):
-        out.append("* averaged over the starts of each real recording "
-                   "(\"started later\" below): " + ", ".join(
-                       f"{what} {min(means[key]):.1f}–{max(means[key]):.1f} %"
-                       for key, what in (("frames_simulated_pct", "frames simulated"),
-                                         ("speed_err_pct", "speed error"),
-                                         ("cadence_err_pct", "cadence error"),
-                                         ("stride_length_err_pct", "stride error")))
-                   + f", vGRF {min(means['vgrf_rmse_pct_bw']):.1f}–"
-                   f"{max(means['vgrf_rmse_pct_bw']):.1f} % BW RMSE.")
-    vgrf = [r.scores["vgrf_rmse_pct_bw"] for r in real
-            if r.scores.get("vgrf_rmse_pct_bw") is not None]
-    out.append(f"* vGRF against the plates: {min(vgrf):.1f}–{max(vgrf):.1f} % BW RMSE."
-               if vgrf else "* vGRF against the plates: not available (no simulated frame on a "
-               "plate).")
-    return [*out, ""]
-
-
-def _over_starts(row: Row, key: str) -> list[float]:
-    """A score of the first run and of every later start, where there is one."""
-    return [x for x in (sc.get(key) for sc in [row.scores, *row.starts.values()])
-            if x is not None]
-
-
-def _spread(lab: list[Row]) -> list[str]:
-    """The table of scores over all starts: mean (min–max) per recording."""
-    rows = [r for r in lab if r.starts and not r.error]
-    if not rows:
-        return []
-    offsets = ", ".join(f"{o:g}" for o in sorted({o for r in rows for o in r.starts}))
-    out = ["", "### The same recordings started later", "",
-           f"Each recording run again from {offsets} s after its first frame (the import "
-           "unchanged, the platform started there): mean (min–max) over its starts. A single "
-           "run above is one draw from these.",
-           "", "| recording | starts | frames simulated % | speed err % | cadence err % "
-           "| stride err % | vGRF RMSE %BW |", "|---|---|---|---|---|---|---|"]
-    for r in rows:
-        cells = []
-        for key in SPREAD_KEYS:
-            v = _over_starts(r, key)
-            cells.append(f"{np.mean(v):.1f} ({min(v):.1f}–{max(v):.1f})" if v else "—")
-        out.append(f"| {r.recording.name} | {1 + len(r.starts)} | " + " | ".join(cells) + " |")
-    return out
-
-
-def markdown(rows: list[Row], model_version: str = "") -> str:
-    """docs/validation.md: the tables, the acceptance check and the honest notes."""
-    lab = [r for r in rows if r.recording.kind != "gaitmap"]
-    gm = [r for r in rows if r.recording.kind == "gaitmap"]
-    stages = list(dict.fromkeys(s for r in rows for s in r.stages))
-    lines = [
-        "# Validation against real gait-lab recordings",
-        "",
-        f"Generated by `grip eval lab` on {datetime.now(UTC):%Y-%m-%d %H:%M} UTC"
-        + (f", model `{model_version}`" if model_version else "") + ".",
-        f"Pipeline stages run: {', '.join(stages) if stages else 'none'}.",
-        "",
-        "Each recording is imported into a session of virtual wearables "
-        "(`services/lab/`): foot and wrist IMUs from marker segment frames "
-        "(free acceleration by double differentiation, 60 Hz), insoles from the force "
-        "plates where a plate carries the foot and from a contact + body-weight model "
-        "elsewhere. The platform then processes the session and is scored against the "
-        "lab's own measurements (`services/lab/validation.py`).",
-        "",
-        "The *synthetic control* is a procedural walk whose markers, force plate and events "
-        "were written as a C3D (`services/lab/control.py`) and imported the same way: "
-        "where the platform does well on it and not on the real recordings, the gap is "
-        "between real and synthetic signals, not in the import.",
-        "",
-    ]
-    if not any(r.stages for r in rows):
-        lines += ["**The platform could not run on any recording** (see the notes below); "
-                  "only the import is scored (import fidelity).", ""]
-    elif not any("dynamics" in r.stages for r in rows):
-        lines += [
-            "**DynamicsNet weights were not available for this run**: the platform ran "
-            "its kinematic baseline (KinematicsNet, integrated root trajectory). There are "
-            "no simulated GRF or joint torques, so vGRF and moment scores are '—', and the "
-            "contact the platform reports is the virtual insoles' own contact: the contact "
-            "timing below then measures the import (plates where they cover the step, "
-            "marker events elsewhere), not a network.",
-            "",
-        ]
-    lines += _summary(rows)
-    if lab:
-        lines += ["## Gait-lab recordings", "",
-                  "| recording | s | strides lab/platform | pelvis err m | speed err % "
-                  "| cadence err % | stride err % | vGRF RMSE %BW | IC err ms | TO err ms "
-                  "| hip / knee / ankle RMSE deg | moments RMSE N·m/kg |",
-                  "|---|---|---|---|---|---|---|---|---|---|---|---|"]
-        for r in lab:
-            s = r.scores
-            if r.error:
-                lines.append(f"| {r.recording.name} | " + " | ".join(["—"] * 10)
-                             + f" | {r.error} |")
-                continue
-            lines.append(
-                f"| {r.recording.name} | {_fmt(s['duration_s'])} | "
-                f"{s['strides_lab']}/{s['strides_platform']} | {_fmt(s['pelvis_err_m'], 3)} | "
-                f"{_fmt(s['speed_err_pct'])} | {_fmt(s['cadence_err_pct'])} | "
-                f"{_fmt(s['stride_length_err_pct'])} | {_fmt(s['vgrf_rmse_pct_bw'])} | "
-                f"{_fmt(s['ic_err_ms'], 0)} ({s['ic_matched']}) | "
-                f"{_fmt(s['to_err_ms'], 0)} ({s['to_matched']}) | "
-                f"{_fmt(s['hip_rmse_deg'])} / {_fmt(s['knee_rmse_deg'])} / "
-                f"{_fmt(s['ankle_rmse_deg'])} | {_fmt(s['hip_moment_rmse'], 2)} / "
-                f"{_fmt(s['knee_moment_rmse'], 2)} / {_fmt(s['ankle_moment_rmse'], 2)} |")
-        lines += ["", "Lab and platform values:", "",
-                  "| recording | speed m/s lab / platform | cadence steps/min lab / platform "
-                  "| stride length m lab / platform |", "|---|---|---|---|"]
-        for r in lab:
-            s = r.scores
-            if r.error:
-                continue
-            lines.append(f"| {r.recording.name} | {_fmt(s['lab_speed_mps'], 3)} / "
-                         f"{_fmt(s['platform_speed_mps'], 3)} | "
-                         f"{_fmt(s['lab_cadence_spm'])} / {_fmt(s['platform_cadence_spm'])} | "
-                         f"{_fmt(s['lab_stride_length_m'], 3)} / "
-                         f"{_fmt(s['platform_stride_length_m'], 3)} |")
-        lines += ["", "### Acceptance (issue 7)", "",
-                  "| recording | speed ≤5 % | cadence ≤5 % | stride ≤5 % | vGRF ≤12 %BW "
-                  "| IC ≤50 ms | TO ≤50 ms |", "|---|---|---|---|---|---|---|"]
-        for r in lab:
-            s = r.scores
-            if r.error:
-                lines.append(f"| {r.recording.name} | " + " | ".join(["—"] * 6) + " |")
-                continue
-            lines.append(f"| {r.recording.name} | " + " | ".join(
-                _check(s.get(k), v) for k, v in ACCEPTANCE.items()) + " |")
-        lines += _spread(lab)
-        lines += ["", "### Import fidelity (the floor under the scores)", "",
-                  "The marker-built SMPL segments against the lab model's own angles, and "
-                  "the virtual insoles' contact against the lab's events:", "",
-                  "| recording | hip / knee / ankle sagittal RMSE deg | IC err ms | TO err ms |",
-                  "|---|---|---|---|"]
-        for r in lab:
-            f = r.fidelity
-            if not f:
-                continue
-            lines.append(f"| {r.recording.name} | {_fmt(f.get('hip_rmse_deg'))} / "
-                         f"{_fmt(f.get('knee_rmse_deg'))} / {_fmt(f.get('ankle_rmse_deg'))} | "
-                         f"{_fmt(f.get('ic_err_ms'), 0)} | {_fmt(f.get('to_err_ms'), 0)} |")
-    if gm:
-        lines += ["", "## gaitmap: real foot IMUs", "",
-                  "| recording | s | IC err ms | TO err ms | stride length err % platform "
-                  "/ IMU-only | foot path RMSE m platform / IMU-only |",
-                  "|---|---|---|---|---|---|"]
-        for r in gm:
-            s = r.scores
-            if r.error:
-                lines.append(f"| {r.recording.name} | — | — | — | — | {r.error} |")
-                continue
-            lines.append(
-                f"| {r.recording.name} | {_fmt(s['duration_s'])} | "
-                f"{_fmt(s['ic_err_ms'], 0)} ({s['ic_matched']}) | "
-                f"{_fmt(s['to_err_ms'], 0)} ({s['to_matched']}) | "
-                f"{_fmt(s['foot_stride_length_err_pct'])} / "
-                f"{_fmt(s['imu_zupt_stride_length_err_pct'])} | "
-                f"{_fmt(s['foot_foot_path_rmse_m'], 3)} / "
-                f"{_fmt(s['imu_zupt_foot_path_rmse_m'], 3)} |")
-    lines += ["", "## Notes per recording", ""]
-    for r in rows:
-        synth = [k for k, d in r.devices.items() if isinstance(d, dict) and d.get("synthetic")]
-        cover = {k: d.get("plate_coverage_pct") for k, d in r.devices.items()
-                 if isinstance(d, dict) and "plate_coverage_pct" in d}
-        parts = [r.notes or ""]
-        if synth:
-            parts.append("synthetic devices: " + ", ".join(sorted(synth)))
-        if cover:
-            parts.append("stance covered by plates: " + ", ".join(
-                f"{k} {v:.0f} %" for k, v in cover.items()))
-        if r.error:
-            parts.append(r.error)
-        lines.append(f"* **{r.recording.name}** ({r.recording.kind}): " + "; ".join(
-            p for p in parts if p) + ".")
-    lines += ["", "Definitions: see the docstring of `services/lab/validation.py`; "
-              "clinical angle conventions in `services/analysis/clinical_angles.py`.", ""]
-    return "\n".join(lines)

@@ -7,8 +7,9 @@ import numpy as np
 import pytest
 
 from services.dynamics.contact_plan import build_plan
-from services.dynamics.env import OBS_DIM, HumanoidEnv, TrackingConfig, TrackingEnv, amp_features
+from services.dynamics.env import OBS_DIM, HumanoidEnv
 from services.dynamics.reference import Reference
+from services.dynamics.tracking import TrackingConfig, TrackingEnv, amp_features
 from services.dynamics.wbc import WholeBodyController
 from services.dynamics.wbc_config import ACTION_DIM, ZERO_RESIDUAL
 from services.dynamics.wbc_env import (

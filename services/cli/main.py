@@ -168,7 +168,7 @@ def train_dynamics(
                                               "distance ignore the horizontal drift from the "
                                               "truth"),
     root_vel_reward: bool = typer.Option(True, help="reward the pelvis's horizontal velocity "
-                                                    "(env.ROOT_VEL_WEIGHTS)"),
+                                                    "(rewards.ROOT_VEL_WEIGHTS)"),
     update_threads: int = typer.Option(2, help="torch threads of the PPO update (the env "
                                                "workers idle meanwhile)"),
     base: str = typer.Option("pd", help="the base under the policy: 'pd' (PD targets + "
@@ -294,10 +294,10 @@ def bench_kinematics(weights: Path = typer.Option(None)) -> None:
 
 
 def _register_extensions() -> None:
-    from services.cli_analysis import register as register_analysis
-    from services.cli_bench import register as register_bench
-    from services.cli_platform import register as register_platform
-    from services.cli_render import register as register_render
+    from services.cli.analysis import register as register_analysis
+    from services.cli.bench import register as register_bench
+    from services.cli.platform import register as register_platform
+    from services.cli.render import register as register_render
 
     register_analysis(app)
     register_platform(app)

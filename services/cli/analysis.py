@@ -9,26 +9,20 @@ from typing import Any
 
 import typer
 
-from services.result import Result
+from services.result import Result, SubjectSize
 
 
 def _subject(arrays: Result, session: Path | None, height: float | None,
-             mass: float | None) -> dict[str, Any]:
-    """Subject from the options, else the session file, else arrays the RESULT may carry."""
-    subj: dict[str, Any] = {}
+             mass: float | None) -> SubjectSize:
+    """Subject from the options, else the session file, else what the RESULT carries."""
+    known = arrays.subject
     if session is not None:
         from services.sensors.format import read_session
 
         s = read_session(session).meta.subject
-        subj = {"height_m": s.height_m, "mass_kg": s.mass_kg}
-    for key, value in (("height_m", arrays.height_m), ("mass_kg", arrays.mass_kg)):
-        if key not in subj and value is not None:
-            subj[key] = value
-    if height is not None:
-        subj["height_m"] = height
-    if mass is not None:
-        subj["mass_kg"] = mass
-    return subj
+        known = SubjectSize(s.height_m, s.mass_kg)
+    return SubjectSize(height if height is not None else known.height_m,
+                       mass if mass is not None else known.mass_kg)
 
 
 def _fail(message: str) -> typer.Exit:
@@ -175,6 +169,7 @@ def eval_lab(
     """Run the platform on real gait-lab recordings and score it against the lab."""
     from services.lab import validation as vl
     from services.lab import windows as lw
+    from services.lab.validation_report import markdown
     from services.settings import get_settings
     from services.weights.manifest import model_version
 
@@ -189,7 +184,7 @@ def eval_lab(
         _eval_windows(recs, window, kinematics, out, old, as_json)
         return
     rows = vl.evaluate(recs)
-    md = vl.markdown(rows, model_version(get_settings().weights_dir))
+    md = markdown(rows, model_version(get_settings().weights_dir))
     if lw.section_of(old):
         md = lw.with_section(md, lw.section_of(old))
     out.parent.mkdir(parents=True, exist_ok=True)
