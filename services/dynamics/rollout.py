@@ -30,7 +30,7 @@ from services.body import humanoid as hum
 from services.body.skeleton import FOOT_JOINTS, KEY_JOINTS, Skeleton
 from services.dynamics.amp import WINDOW, Discriminator, frame_features
 from services.dynamics.contact_plan import build_plan
-from services.dynamics.env import BaseControl, HumanoidEnv
+from services.dynamics.env import BaseControl, HumanoidEnv, StepResult
 from services.dynamics.policy import ActorCritic
 from services.dynamics.reference import Reference
 from services.dynamics.state_difference import SimState
@@ -228,6 +228,107 @@ class _Recorder:
         return self.a
 
 
+class _Driver:
+    """The humanoid under one DynamicsNet: the PD base with the policy's hinge residual, or
+    the whole-body QP (with its plan, prepared once) and the policy's task-target residual."""
+
+    def __init__(self, ref: Reference, net: DynamicsNet, env: HumanoidEnv | None) -> None:
+        self.ref, self.net = ref, net
+        self.wbc: WholeBodyController | None = None
+        if net.control.wbc:
+            self.env = env or HumanoidEnv(ref.height_m, ref.mass_kg, actuation="motor",
+                                          rigid_sole=True)
+            self.wbc = WholeBodyController(self.env.model, self.env.data, self.env.spec,
+                                           control_dt=self.env.control_dt)
+            self.plan = build_plan(ref)
+            self.wbc.prepare(self.plan)  # the balanced CoM path, once, outside the solves
+        else:
+            self.env = env or HumanoidEnv(ref.height_m, ref.mass_kg)
+
+    def start(self) -> SimState:
+        if self.wbc is None:
+            return self.env.reset(self.ref, 0)
+        # the plan's frame: the estimate's, not a truth the reference carries
+        qpos, qvel = qp_start_state(self.ref, 0)
+        return self.env.reset(None, qpos=qpos, qvel=qvel, on_floor=True)
+
+    def step(self, t: int) -> StepResult:
+        """One control step reaching frame t."""
+        ref, net, env = self.ref, self.net, self.env
+        if self.wbc is None:
+            obs = env.observation(ref, t)
+            return env.step(env.base_targets(ref, t, net.control) + net.residual(obs))
+        wbc, plan = self.wbc, self.plan
+        r = ZERO_RESIDUAL if net.zero_residual else net.qp_residual(env.observation(ref, t))
+        return env.step_wbc(lambda: wbc.command(plan, t, r))
+
+    def put(self, t: int, qpos: np.ndarray, qvel: np.ndarray, on_floor: bool) -> SimState:
+        """The humanoid put at (qpos, qvel) on frame t; the QP's targets re-anchored there."""
+        state = self.env.reset(None, qpos=qpos, qvel=qvel, on_floor=on_floor)
+        if self.wbc is not None:
+            self.wbc.reset(self.plan, t)
+        return state
+
+    def stats(self) -> dict[str, np.ndarray]:
+        if self.wbc is None:
+            return {}
+        return {"qp_fallbacks_per_1000": np.array(self.wbc.stats.fallbacks_per_1000),
+                # building + solving the QPs
+                "qp_control_s": np.array(self.wbc.stats.solve_s)}
+
+
+def _place_estimate(rec: _Recorder, ref: Reference, skel: Skeleton, env: HumanoidEnv,
+                    k: slice, anchor: int) -> None:
+    """Frames k become the cached estimate, on the path continuing from frame anchor
+    horizontally and standing on the floor (`_floor_offsets`)."""
+    contact = recovery_contact(ref, k)
+    est_root = ref.est_root_pos  # integrated estimate: only its displacements are used
+    root = rec.a["root_pos"][anchor] - est_root[anchor] + est_root[k]
+    pos, glob = skel.fk(ref.local_quat[k], root)
+    soles = sole_world(skel, pos, glob)
+    dz = _floor_offsets(soles[..., 2] - env.terrain.height_at(soles[..., :2]), contact)
+    root[:, 2] += dz
+    pos[..., 2] += dz[:, None]
+    rec.a["root_pos"][k] = root
+    rec.a["joint_quat"][k] = ref.local_quat[k]
+    rec.a["joint_pos"][k] = pos
+    rec.a["torque"][k] = 0.0
+    rec.a["grf"][k] = 0.0
+    rec.a["contact"][k] = contact
+    if ref.has_insoles:
+        rec.a["grf"][k, :, 2] = ref.insole_grf[k]
+    else:  # the weight shared by the feet taken to stand
+        n = contact.sum(axis=1, keepdims=True)
+        weight = ref.mass_kg * 9.81
+        rec.a["grf"][k, :, 2] = np.where(n > 0, contact * weight / np.maximum(n, 1), 0.0)
+    rec.recovered(k)
+
+
+def _recovery_state(ref: Reference, root_pos: np.ndarray, t: int
+                    ) -> tuple[np.ndarray, np.ndarray]:
+    """(qpos, qvel) after a fall at frame t: the estimate's pose on `root_pos`, its velocity
+    less the contact foot's (the contact foot stays put)."""
+    qpos = hum.pose_to_qpos(ref.local_quat[t], root_pos)
+    qvel = ref.est_qvel[t].copy()
+    stance = recovery_contact(ref, slice(t, t + 1))[0] > 0.5
+    if stance.any():
+        foot = ref.key_vel[t, [FOOT_KEYS[i] for i in np.flatnonzero(stance)]].mean(axis=0)
+        qvel[hum.QVEL_ROOT_LIN] -= foot
+    return qpos, qvel
+
+
+def _knocked_down(state: SimState) -> tuple[np.ndarray, np.ndarray]:
+    """(qpos, qvel) of the humanoid lying face down, pelvis on the floor (tests)."""
+    q = state.qpos.copy()
+    q[2] = 0.15
+    q[hum.QPOS_ROOT_QUAT] = [np.sqrt(0.5), 0.0, np.sqrt(0.5), 0.0]
+    return q, np.zeros(hum.NV)
+
+
+def _amp(state: SimState) -> dict[str, np.ndarray]:
+    return {k: np.array(v) for k, v in state.amp_inputs().items()}
+
+
 def rollout(ref: Reference, net: DynamicsNet, cfg: RecoveryConfig | None = None,
             env: HumanoidEnv | None = None, force_fall_at: int | None = None,
             progress: Callable[[float], None] | None = None) -> dict[str, np.ndarray]:
@@ -237,100 +338,43 @@ def rollout(ref: Reference, net: DynamicsNet, cfg: RecoveryConfig | None = None,
     `progress(fraction)` is called about once a simulated second.
     """
     cfg = cfg or RecoveryConfig()
-    if net.control.wbc:
-        env = env or HumanoidEnv(ref.height_m, ref.mass_kg, actuation="motor", rigid_sole=True)
-        wbc = WholeBodyController(env.model, env.data, env.spec,
-                                  control_dt=env.control_dt)
-        plan = build_plan(ref)
-        wbc.prepare(plan)  # the balanced CoM path, once, outside the timed solves
-    else:
-        env = env or HumanoidEnv(ref.height_m, ref.mass_kg)
+    drive = _Driver(ref, net, env)
     skel = Skeleton(ref.height_m)
     T = ref.num_frames
     N = max(1, int(round(cfg.buffer_s * ref.fps)))
     rec = _Recorder(T)
-    if net.control.wbc:  # the plan's frame: the estimate's, not a truth the reference carries
-        qpos, qvel = qp_start_state(ref, 0)
-        state = env.reset(None, qpos=qpos, qvel=qvel, on_floor=True)
-    else:
-        state = env.reset(ref, 0)
+    state = drive.start()
     rec.simulated(0, state)
     # AMP inputs of the last WINDOW states; featurised only when the root is low enough for
     # the discriminator to matter.
-    recent = [{k: np.array(v) for k, v in state.amp_inputs().items()}] * WINDOW
-    est_root = ref.est_root_pos  # integrated estimate: only its displacements are used
-    weight = ref.mass_kg * 9.81
-
-    def place(k: slice, anchor: int) -> None:
-        """Frames k become the cached estimate, on the path continuing from frame anchor
-        horizontally and standing on the floor (`_floor_offsets`)."""
-        contact = recovery_contact(ref, k)
-        root = rec.a["root_pos"][anchor] - est_root[anchor] + est_root[k]
-        pos, glob = skel.fk(ref.local_quat[k], root)
-        soles = sole_world(skel, pos, glob)
-        dz = _floor_offsets(soles[..., 2] - env.terrain.height_at(soles[..., :2]), contact)
-        root[:, 2] += dz
-        pos[..., 2] += dz[:, None]
-        rec.a["root_pos"][k] = root
-        rec.a["joint_quat"][k] = ref.local_quat[k]
-        rec.a["joint_pos"][k] = pos
-        rec.a["torque"][k] = 0.0
-        rec.a["grf"][k] = 0.0
-        rec.a["contact"][k] = contact
-        if ref.has_insoles:
-            rec.a["grf"][k, :, 2] = ref.insole_grf[k]
-        else:  # the weight shared by the feet taken to stand
-            n = contact.sum(axis=1, keepdims=True)
-            rec.a["grf"][k, :, 2] = np.where(n > 0, contact * weight / np.maximum(n, 1), 0.0)
-        rec.recovered(k)
-
+    recent = [_amp(state)] * WINDOW
     settle = max(1, int(round(cfg.settle_s * ref.fps)))
     settle_until = 0  # after a reset, frames before this one with no foot contact: recovered
     for t in range(1, T):
         if progress is not None and t % N == 0:
             progress(t / T)
-        if net.control.wbc:  # the policy's residual on the QP's task targets
-            r = ZERO_RESIDUAL if net.zero_residual else net.qp_residual(env.observation(ref, t))
-            res = env.step_wbc(lambda t=t, r=r: wbc.command(plan, t, r))
-        else:
-            obs = env.observation(ref, t)
-            res = env.step(env.base_targets(ref, t, net.control) + net.residual(obs))
+        res = drive.step(t)
         state = res.state
         if force_fall_at is not None and t == force_fall_at:
-            q = state.qpos.copy()
-            q[2] = 0.15  # lying face down, pelvis on the floor
-            q[hum.QPOS_ROOT_QUAT] = [np.sqrt(0.5), 0.0, np.sqrt(0.5), 0.0]
-            state = env.reset(None, qpos=q, qvel=np.zeros(hum.NV))
-            if net.control.wbc:
-                wbc.reset(plan, t)
+            state = drive.put(t, *_knocked_down(state), on_floor=False)
         rec.simulated(t, state)
-        recent = [*recent[1:], {k: np.array(v) for k, v in state.amp_inputs().items()}]
+        recent = [*recent[1:], _amp(state)]
         if settle_until > t:  # after a reset, until a foot touches down: still recovering
             if state.foot_contact.any():
                 settle_until = 0
             else:
-                place(slice(t, t + 1), t - 1)
+                _place_estimate(rec, ref, skel, drive.env, slice(t, t + 1), t - 1)
                 continue
         fallen = res.unstable or (state.root_height < cfg.min_root_height
                                   and net.real_probability(_window(recent)) < cfg.min_disc_prob)
         if not fallen:
             continue
         s = max(0, t - N)
-        place(slice(s + 1, t + 1), s)
-        qpos = hum.pose_to_qpos(ref.local_quat[t], rec.a["root_pos"][t])
-        qvel = ref.est_qvel[t].copy()
-        stance = recovery_contact(ref, slice(t, t + 1))[0] > 0.5
-        if stance.any():  # the contact foot stays put: remove its velocity from the root's
-            foot = ref.key_vel[t, [FOOT_KEYS[i] for i in np.flatnonzero(stance)]].mean(axis=0)
-            qvel[hum.QVEL_ROOT_LIN] -= foot
-        state = env.reset(None, qpos=qpos, qvel=qvel, on_floor=True)
-        if net.control.wbc:
-            wbc.reset(plan, t)
+        _place_estimate(rec, ref, skel, drive.env, slice(s + 1, t + 1), s)
+        state = drive.put(t, *_recovery_state(ref, rec.a["root_pos"][t], t), on_floor=True)
         settle_until = t + 1 + settle
-        recent = [{k: np.array(v) for k, v in state.amp_inputs().items()}] * WINDOW
+        recent = [_amp(state)] * WINDOW
     out = {k: v.astype(np.float32) for k, v in rec.finish().items()}
     out["fps"] = np.array(ref.fps)
-    if net.control.wbc:
-        out["qp_fallbacks_per_1000"] = np.array(wbc.stats.fallbacks_per_1000)
-        out["qp_control_s"] = np.array(wbc.stats.solve_s)  # building + solving the QPs
+    out.update(drive.stats())
     return out

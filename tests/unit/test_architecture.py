@@ -152,8 +152,6 @@ MAX_FUNCTION_LINES = 80
 LONG_FUNCTIONS = {
     # Alembic revisions are frozen history: a revision is never edited once released
     "services/store/migrations/versions/0001_initial_schema.py:upgrade",
-    # edited by the QP-base work in progress, split there
-    "services/dynamics/rollout.py:rollout",
 }
 
 
