@@ -144,7 +144,9 @@ def train_kinematics(
 @train_app.command("dynamics")
 def train_dynamics(
     data: Path = typer.Option(..., help="directory of synthetic sessions with truth"),
-    out: Path = typer.Option(Path("services/weights/dynamics.pt"), help="weights to write"),
+    out: Path = typer.Option(None, help="weights to write (default: services/weights/"
+                                        "dynamics.pt on the PD base, dynamics_qp.pt on the QP "
+                                        "base)"),
     minutes: float = typer.Option(120.0, help="wall-clock budget of this run"),
     sequences: int = typer.Option(64, help="training sessions used"),
     envs: int = typer.Option(64, help="parallel environments"),
@@ -182,6 +184,8 @@ def train_dynamics(
     if base not in ("pd", "qp"):
         typer.echo(f"error: --base {base!r} is not 'pd' or 'qp'", err=True)
         raise typer.Exit(2)
+    out = out or Path("services/weights/" + ("dynamics_qp.pt" if base == "qp" else
+                                             "dynamics.pt"))
     settings = dict(sequences=sequences, envs=envs, workers=workers, horizon=horizon,
                     minutes=minutes, max_iterations=max_iterations, seed=seed,
                     init_from=str(init_from or ""), target_kl=target_kl, lr=lr,

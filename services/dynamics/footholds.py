@@ -27,7 +27,7 @@ SMOOTH_S = 0.1  # time constant of the CoM/root shift, s (a touchdown moves it i
 
 def next_pins(plan: ContactPlan) -> np.ndarray:
     """Per frame and foot (T, 2, 2) the plan's pin of the stance run at or after the frame
-    (the last one after the final run; the frame's own target where the foot never stands)."""
+    (after the final run, and where the foot never stands, the frame's own target)."""
     T = plan.num_frames
     pins = plan.foot_pos[:, :, :2].copy()
     for side in (0, 1):
@@ -66,6 +66,7 @@ class Footholds:
         self._lift[:] = self.shift
 
     def prepare(self, plan: ContactPlan) -> None:
+        """The plan the offsets are measured against (its pins per frame)."""
         self._plan = plan
         self._pins = next_pins(plan)
 

@@ -238,6 +238,9 @@ class _Driver:
         if net.control.wbc:
             self.env = env or HumanoidEnv(ref.height_m, ref.mass_kg, actuation="motor",
                                           rigid_sole=True)
+            if abs(ref.fps - 1.0 / self.env.control_dt) > 1e-6:  # plan frames = control steps
+                raise ValueError(f"reference {ref.name!r} is at {ref.fps} fps; the QP base "
+                                 f"steps at {1.0 / self.env.control_dt:g} Hz")
             self.wbc = WholeBodyController(self.env.model, self.env.data, self.env.spec,
                                            control_dt=self.env.control_dt)
             self.plan = build_plan(ref)
@@ -248,9 +251,9 @@ class _Driver:
     def start(self) -> SimState:
         if self.wbc is None:
             return self.env.reset(self.ref, 0)
-        # the plan's frame: the estimate's, not a truth the reference carries
-        qpos, qvel = qp_start_state(self.ref, 0)
-        return self.env.reset(None, qpos=qpos, qvel=qvel, on_floor=True)
+        # the plan's frame: the estimate's, not a truth the reference carries; the targets
+        # re-anchored where it stands, as a training episode starts (wbc_env)
+        return self.put(0, *qp_start_state(self.ref, 0), on_floor=True)
 
     def step(self, t: int) -> StepResult:
         """One control step reaching frame t."""

@@ -6,9 +6,8 @@ errors. Reward = task_weight · (imitation − power penalty) + amp_weight · AM
 Resumable: everything is checkpointed to `<out>.ckpt` every few minutes; a CSV log with
 samples/s, returns, episode length and discriminator accuracy goes to `<out>.log.csv`.
 
-Two bases (`control`): PD targets (env.TrackingEnv, the residual on hinge targets), or with
-`control.wbc` the whole-body QP (wbc_env.WbcTrackingEnv, the residual on the QP's task
-targets, `DynamicsTrainConfig.qp_base`); the QP lineage's policy starts at exactly zero.
+Two bases: PD targets (tracking.TrackingEnv, a hinge residual) or the whole-body QP
+(`DynamicsTrainConfig.qp_base`, wbc_env.WbcTrackingEnv, a task-target residual from zero).
 """
 
 from __future__ import annotations
@@ -32,11 +31,13 @@ from services.dynamics.ppo import PPOConfig, Rollout, update
 from services.dynamics.reference import Reference
 from services.dynamics.terrain import MAP_DIM
 from services.dynamics.tracking import TrackingConfig, amp_features, make_tracking_env
+from services.dynamics.wbc_config import QP_BASE_VERSION
 from services.dynamics.wbc_env import QP_BOUNDS, make_wbc_env
 from services.weights.checkpoint import check_resumable, file_sha256, save_atomic
 
 # Settings added after checkpoints were written: those lacking one were trained with this value.
-LEGACY_DEFAULTS = {"odometry": False, "anchor_xy": False, "root_vel_reward": False}
+LEGACY_DEFAULTS = {"odometry": False, "anchor_xy": False, "root_vel_reward": False,
+                   "qp_base_version": 0}
 # Settings a resumed run may change: budget and machine, not what is learned.
 RESUMABLE_OVERRIDES = ("minutes", "max_iterations", "checkpoint_minutes", "update_threads",
                        "workers")
@@ -107,11 +108,16 @@ class DynamicsTrainConfig:
     # the estimate's stride-mean velocities from the foot-IMU odometry (kinematics.fusion);
     # runs before it existed trained without (a checkpoint lacking the key resumes as False)
     odometry: bool = True
+    # the version of the QP base trained on (wbc_config.QP_BASE_VERSION); 0 on the PD base
+    qp_base_version: int = 0
 
     def __post_init__(self) -> None:
         if self.control.wbc and self.max_residual != 1.0:
             raise ValueError(f"max_residual={self.max_residual}: on the QP base the policy's "
                              "action is normalised (wbc_env.ResidualBounds scales it); use 1.0")
+        if self.control.wbc and not self.anchor_xy:
+            raise ValueError("the QP base runs in the estimate's frame: its imitation reward "
+                             "needs anchor_xy (drop --no-anchor-xy)")
 
     @classmethod
     def qp_base(cls, **overrides: Any) -> DynamicsTrainConfig:
@@ -121,6 +127,7 @@ class DynamicsTrainConfig:
             "max_residual": 1.0,
             # exploration std e^-1.6 ≈ 0.2 of each bound: 1.7° posture, 1 cm root, 2 cm landing
             "init_log_std": -1.6,
+            "qp_base_version": QP_BASE_VERSION,
         }
         return cls(**{**base, **overrides})
 
@@ -156,9 +163,8 @@ def build_references(data: Path, limit: int, kinematics_weights: Path,
 
 def _subset_env(index: int, refs: list[Reference], envs: int, seed: int,
                 config: TrackingConfig):
-    """Environment `index` tracks every envs-th reference from `index` on, so each holds
-    MuJoCo models for only its own few subjects (a model per subject per env adds up); on
-    the QP base when `config.control.wbc`."""
+    """Environment `index` (on the QP base with config.control.wbc) tracks every envs-th
+    reference from `index` on: each holds MuJoCo models for only its own few subjects."""
     subset = refs[index % envs::envs] or [refs[index % len(refs)]]
     make = make_wbc_env if config.control.wbc else make_tracking_env
     return make(index, subset, seed=seed, config=config)

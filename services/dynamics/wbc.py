@@ -20,12 +20,11 @@ its acceleration is Σf/m + g), damping of the centroidal angular momentum, the 
 (the plan's global path) and orientation, posture PD on the plan's hinge angles and rates,
 swing-foot position and orientation, regularisation.
 
-Capture point: when the simulated pelvis's capture point ξ = p + v/ω₀ runs ahead of the
-plan's by more than CAPTURE_DEADBAND_M, the swing foot's landing moves by that error (scaled
-by the swing phase), so a push or a bad estimate is answered with a step.
-
-A solve that fails (infeasible, iteration limit) falls back to PD + gravity compensation for
-that step; `stats` counts solves and fallbacks.
+The targets move with the real footholds (footholds.py); a foot the plan puts in stance that
+is still off the floor is driven below it (contact seeking). Capture point: when the pelvis's
+ξ = p + v/ω₀ runs ahead of the plan's by more than CAPTURE_DEADBAND_M, the swing foot's landing
+moves by that error (scaled by the swing phase), so a push is answered with a step. A failed
+solve falls back to PD + gravity compensation for that step; `stats` counts them.
 """
 
 from __future__ import annotations
@@ -140,7 +139,7 @@ class WholeBodyController:
         return self.d.geom_xpos[geom] + (_BOTTOM * self.m.geom_size[geom]) @ R.T
 
     def _sole_down(self, side: int, contacts: np.ndarray) -> bool:
-        """A touching foot is down on its whole sole: tilted less than 5° and both boxes'
+        """A touching foot is down on its whole sole: tilted less than 8° and both boxes'
         lowest bottom corners within SOLE_GAP_M of the floor at its contacts."""
         if float(self.d.xmat[self.feet[side]].reshape(3, 3)[2, 2]) <= FLAT_COS:
             return False
@@ -266,8 +265,8 @@ class WholeBodyController:
             n_sole = d.xmat[body].reshape(3, 3)[:, 2]
             alpha = (g.flat_kp * np.cross(n_sole, np.array([0.0, 0.0, 1.0]))
                      - g.flat_kd * v[3:] - bias[3:])
-            H[:nv, :nv] += g.w_swing * (J[3:].T @ J[3:])
-            f[:nv] -= g.w_swing * (J[3:].T @ alpha)
+            H[:nv, :nv] += g.w_flat * (J[3:].T @ J[3:])
+            f[:nv] -= g.w_flat * (J[3:].T @ alpha)
         base = np.zeros((6, n))
         base[:, nv:] = -Jc[:, :6].T
         base[:, :nv] = self._M[:6]
@@ -330,7 +329,9 @@ class WholeBodyController:
     def prepare(self, plan: ContactPlan) -> None:
         """The plan's centre-of-mass path (mj_comPos of each frame's pose on its root path,
         on a scratch MjData) made balanceable (com_path.feasible_com), and the horizontal
-        shift of the root path that goes with it."""
+        shift of the root path that goes with it. A new plan starts with no contact history."""
+        if self._plan is not None and plan is not self._plan:
+            self.reset()
         scratch = mujoco.MjData(self.m)
         com = np.empty((plan.num_frames, 3))
         for t in range(plan.num_frames):
@@ -473,7 +474,9 @@ class WholeBodyController:
         body = self.feet[side]
         target = plan.foot_pos[t, side].copy()
         target[:2] += self.footholds.swing_offset(plan, t, side)
-        if not plan.stance[t, side]:
+        if not plan.stance[t, side]:  # grown over the swing; a late landing (the plan has
+            # landed the foot, it is still in the air) aims at the plan's re-anchored pin:
+            # measured, carrying the capture step on into it fell more often
             phase = float(plan.swing_phase[t, side])
             target[:2] += phase * (residual.landing[side]
                                    + g.capture_gain * self.capture_error(plan, t))

@@ -9,6 +9,10 @@ import numpy as np
 
 from services.body import humanoid as hum
 
+# Bumped whenever the QP base's behaviour changes (gains, plan, footholds, the residual's
+# bounds): a training checkpoint made on another version of the base refuses to resume.
+QP_BASE_VERSION = 1
+
 # the residual DynamicsNet adds to the QP's task targets (`WbcResidual.from_action`)
 ACTION_LAYOUT: tuple[tuple[str, int], ...] = (("root", 3), ("landing", 4),
                                               ("posture", hum.NUM_HINGES))
@@ -35,6 +39,7 @@ class WbcGains:
     stance_kd: float = 40.0
     flat_kp: float = 100.0
     flat_kd: float = 20.0
+    w_flat: float = 100.0  # a stance foot on an edge rolling onto its sole
     w_com: float = 1000.0
     com_kp: float = 50.0
     com_kd: float = 15.0

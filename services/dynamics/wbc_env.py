@@ -1,7 +1,7 @@
 """Training episodes on the whole-body QP base: DynamicsNet's action is a bounded residual on
 the QP's task targets (wbc_config.ACTION_LAYOUT), not on PD targets.
 
-`WbcTrackingEnv` is `env.TrackingEnv` with the base swapped: a torque-actuated humanoid with
+`WbcTrackingEnv` is `tracking.TrackingEnv` with the base swapped: a torque-actuated humanoid with
 rigid soles, one `WholeBodyController` and `ContactPlan` per reference (built and prepared
 once), stepped by `HumanoidEnv.step_wbc`. Observation, imitation reward, power penalty,
 termination and the AMP inputs in `info` are TrackingEnv's (the same functions), so the
@@ -108,7 +108,7 @@ def qp_start_state(ref: Reference, frame: int) -> tuple[np.ndarray, np.ndarray]:
 
 
 class WbcTrackingEnv:
-    """Training episodes on the QP base (gym-like, as `env.TrackingEnv`).
+    """Training episodes on the QP base (gym-like, as `tracking.TrackingEnv`).
 
     reset() → obs; step(action (ACTION_DIM,) normalised) → (obs, reward, terminated,
     truncated, info). Start: a random reference and frame (or frame 0 unless
@@ -132,6 +132,9 @@ class WbcTrackingEnv:
                 raise ValueError(f"reference {r.name!r} has no truth; training needs it")
             if r.num_frames < 2:
                 raise ValueError(f"reference {r.name!r} is shorter than 2 frames")
+            if abs(r.fps - control_hz) > 1e-9:  # the plan's frames are the control steps
+                raise ValueError(f"reference {r.name!r} is at {r.fps} fps; the QP base steps "
+                                 f"at control_hz={control_hz}")
         self.refs = list(refs)
         self.config = config or TrackingConfig()
         self.bounds = bounds
@@ -221,5 +224,5 @@ class WbcTrackingEnv:
 def make_wbc_env(index: int, refs: Sequence[Reference], seed: int = 0,
                  **kwargs: object) -> WbcTrackingEnv:
     """WbcTrackingEnv number `index` of a batch, seeded seed + index (a picklable VecEnv
-    factory through functools.partial, as env.make_tracking_env)."""
+    factory through functools.partial, as tracking.make_tracking_env)."""
     return WbcTrackingEnv(refs, seed=seed + index, **kwargs)  # type: ignore[arg-type]

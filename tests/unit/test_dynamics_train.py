@@ -129,3 +129,18 @@ def test_the_untrained_qp_policy_is_exactly_the_base(synth_dir, tiny_kinematics,
     assert net.policy.actor[-1].weight.grad.abs().max() > 0
     with pytest.raises(ValueError, match="max_residual=0.5"):
         DynamicsTrainConfig.qp_base(max_residual=0.5)
+
+
+def test_the_qp_lineage_records_its_base_version_and_needs_anchored_rewards():
+    from services.dynamics.train import DynamicsTrainConfig
+    from services.dynamics.wbc_config import QP_BASE_VERSION
+    from services.weights.checkpoint import check_resumable
+
+    cfg = DynamicsTrainConfig.qp_base()
+    assert cfg.as_dict()["qp_base_version"] == QP_BASE_VERSION
+    older = {**cfg.as_dict(), "qp_base_version": QP_BASE_VERSION - 1}
+    with pytest.raises(ValueError, match="qp_base_version"):
+        check_resumable(older, cfg.as_dict(), (), Path("x.ckpt"))
+    with pytest.raises(ValueError, match="anchor_xy"):
+        DynamicsTrainConfig.qp_base(anchor_xy=False)
+    assert DynamicsTrainConfig().qp_base_version == 0

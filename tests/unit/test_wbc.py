@@ -212,11 +212,19 @@ def test_targets_move_with_the_real_footholds_and_landings_return_to_the_plan():
     for _ in range(60):  # single support on that foot: the CoM/root shift becomes its offset
         fh.update(plan, t, [side], np.zeros(3))
     assert np.allclose(fh.shift, off, atol=1e-4)
-    # the other foot, in swing, is aimed at its landing with the offset less RETURN_GAIN
-    swing = np.flatnonzero(plan.swing_phase[:, 1 - side] > 0.99)
-    if swing.size:
-        got = fh.swing_offset(plan, int(swing[0]), 1 - side)
-        assert np.allclose(got, (1.0 - RETURN_GAIN) * off, atol=2e-3)
+    # the other foot is aimed at its landing with the offset less RETURN_GAIN: wholly on a
+    # frame the plan has landed it, by the smoothstep of the phase during its swing (it
+    # lifted off with no offset)
+    from services.motion.signals import smoothstep
+
+    other = 1 - side
+    fh.update(plan, t, [side], np.zeros(3))  # the other foot is off the floor from here on
+    landed = int(np.flatnonzero(plan.stance[:, other])[0])
+    assert np.allclose(fh.swing_offset(plan, landed, other), (1.0 - RETURN_GAIN) * off)
+    k = int(np.argmax(plan.swing_phase[:, other]))
+    s = float(smoothstep(np.array(plan.swing_phase[k, other])))
+    assert 0.5 < s < 1.0
+    assert np.allclose(fh.swing_offset(plan, k, other), s * (1.0 - RETURN_GAIN) * off)
 
 
 def test_a_reset_shifts_the_targets_onto_where_the_humanoid_was_put():
