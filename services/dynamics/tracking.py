@@ -11,7 +11,14 @@ from dataclasses import dataclass
 import numpy as np
 
 from services.body import humanoid as hum
-from services.dynamics.env import CONTROL_HZ, OBS_DIM, PHYSICS_HZ, BaseControl, HumanoidEnv
+from services.dynamics.env import (
+    CONTROL_HZ,
+    OBS_DIM,
+    PHYSICS_HZ,
+    BaseControl,
+    HumanoidEnv,
+    StepResult,
+)
 from services.dynamics.reference import Reference
 from services.dynamics.rewards import (
     FALL_DISTANCE_M,
@@ -115,13 +122,8 @@ class TrackingEnv:
     def reset(self, ref_index: int | None = None, frame: int | None = None) -> np.ndarray:
         """Start an episode (random reference and start frame unless given); its first obs."""
         cfg = self.config
-        self.ref_index = (int(self.rng.integers(len(self.refs))) if ref_index is None
-                          else int(ref_index))
+        self.ref_index, frame = choose_start(self.rng, self.refs, cfg, ref_index, frame)
         ref = self.ref
-        if frame is None:
-            frame = int(self.rng.integers(ref.num_frames - 1)) if cfg.random_start else 0
-        if not 0 <= frame < ref.num_frames - 1:
-            raise ValueError(f"start frame {frame} leaves no step in {ref.num_frames} frames")
         self.env = self._env_for(ref)
         self.env.reset(ref, frame, angle_noise=cfg.angle_noise, vel_noise=cfg.vel_noise,
                        rng=self.rng)
@@ -140,26 +142,46 @@ class TrackingEnv:
         t = self.frame + 1
         res = env.step(env.base_targets(ref, t, cfg.control) + action)
         self.frame, self.steps = t, self.steps + 1
-        sim = res.state
-        truth = ref.truth_frame(t)
-        err = imitation_errors(sim, truth, cfg.anchor_xy)
-        imit = imitation_reward(err, ROOT_VEL_WEIGHTS if cfg.root_vel_reward
-                                else IMITATION_WEIGHTS)
-        pw = power(sim)
-        reward = imit - cfg.power_weight * pw
-        terminated = res.unstable or has_fallen(sim, truth.body_pos,
-                                                max_distance=cfg.fall_distance,
-                                                min_root_height=cfg.min_root_height,
-                                                anchor_xy=cfg.anchor_xy)
-        truncated = not terminated and (t >= ref.num_frames - 1
-                                        or self.steps >= cfg.episode_frames)
-        obs = env.observation(ref, min(t + 1, ref.num_frames - 1))
-        if res.unstable:  # a diverged state must not reach the trainer's buffers
-            np.nan_to_num(obs, copy=False, nan=0.0, posinf=0.0, neginf=0.0)
-        info: dict = {"imitation": imit, "power": pw, "reward_task": reward, "frame": t,
-                      "ref": self.ref_index, "unstable": res.unstable}
-        info.update({f"amp_{k}": v for k, v in sim.amp_inputs().items()})
-        return obs, (0.0 if res.unstable else reward), terminated, truncated, info
+        return score_step(env, ref, self.ref_index, t, self.steps, res, cfg)
+
+
+def choose_start(rng: np.random.Generator, refs: Sequence[Reference], cfg: TrackingConfig,
+                 ref_index: int | None, frame: int | None) -> tuple[int, int]:
+    """An episode's (reference index, start frame): random unless given (frame 0 unless
+    cfg.random_start), with at least one step left."""
+    index = int(rng.integers(len(refs))) if ref_index is None else int(ref_index)
+    n = refs[index].num_frames
+    if frame is None:
+        frame = int(rng.integers(n - 1)) if cfg.random_start else 0
+    if not 0 <= frame < n - 1:
+        raise ValueError(f"start frame {frame} leaves no step in {n} frames")
+    return index, frame
+
+
+def score_step(env: HumanoidEnv, ref: Reference, ref_index: int, t: int, steps: int,
+               res: StepResult, cfg: TrackingConfig
+               ) -> tuple[np.ndarray, float, bool, bool, dict]:
+    """A training step's (obs, reward, terminated, truncated, info) once the humanoid has
+    reached frame t of reference `ref_index` on the episode's `steps`-th step: reward =
+    imitation − power_weight · power, terminated on a fall or divergence, truncated at the
+    reference's end or after cfg.episode_frames; info as the class docstring says."""
+    sim = res.state
+    truth = ref.truth_frame(t)
+    err = imitation_errors(sim, truth, cfg.anchor_xy)
+    imit = imitation_reward(err, ROOT_VEL_WEIGHTS if cfg.root_vel_reward else IMITATION_WEIGHTS)
+    pw = power(sim)
+    reward = imit - cfg.power_weight * pw
+    terminated = res.unstable or has_fallen(sim, truth.body_pos, max_distance=cfg.fall_distance,
+                                            min_root_height=cfg.min_root_height,
+                                            anchor_xy=cfg.anchor_xy)
+    truncated = not terminated and (t >= ref.num_frames - 1 or steps >= cfg.episode_frames)
+    obs = env.observation(ref, min(t + 1, ref.num_frames - 1))
+    if res.unstable:  # a diverged state must not reach the trainer's buffers
+        np.nan_to_num(obs, copy=False, nan=0.0, posinf=0.0, neginf=0.0)
+    info: dict = {"imitation": imit, "power": pw, "reward_task": reward, "frame": t,
+                  "ref": ref_index, "unstable": res.unstable}
+    info.update({f"amp_{k}": v for k, v in sim.amp_inputs().items()})
+    return obs, (0.0 if res.unstable else reward), terminated, truncated, info
 
 
 def make_tracking_env(index: int, refs: Sequence[Reference], seed: int = 0,

@@ -22,16 +22,8 @@ import numpy as np
 from services.dynamics.contact_plan import ContactPlan, build_plan
 from services.dynamics.env import CONTROL_HZ, OBS_DIM, PHYSICS_HZ, HumanoidEnv
 from services.dynamics.reference import Reference
-from services.dynamics.rewards import (
-    IMITATION_WEIGHTS,
-    ROOT_VEL_WEIGHTS,
-    has_fallen,
-    imitation_errors,
-    imitation_reward,
-    power,
-)
 from services.dynamics.terrain import Terrain
-from services.dynamics.tracking import TrackingConfig
+from services.dynamics.tracking import TrackingConfig, choose_start, score_step
 from services.dynamics.wbc import WholeBodyController
 from services.dynamics.wbc_config import ACTION_DIM, ACTION_LAYOUT, WbcResidual
 
@@ -173,13 +165,8 @@ class WbcTrackingEnv:
     def reset(self, ref_index: int | None = None, frame: int | None = None) -> np.ndarray:
         """Start an episode (random reference and start frame unless given); its first obs."""
         cfg = self.config
-        self.ref_index = (int(self.rng.integers(len(self.refs))) if ref_index is None
-                          else int(ref_index))
+        self.ref_index, frame = choose_start(self.rng, self.refs, cfg, ref_index, frame)
         ref = self.ref
-        if frame is None:
-            frame = int(self.rng.integers(ref.num_frames - 1)) if cfg.random_start else 0
-        if not 0 <= frame < ref.num_frames - 1:
-            raise ValueError(f"start frame {frame} leaves no step in {ref.num_frames} frames")
         self.env, self.wbc, self.plan = self._base_for(self.ref_index)
         qpos, qvel = qp_start_state(ref, frame)
         self.env.reset(None, qpos=qpos, qvel=qvel, on_floor=True, angle_noise=cfg.angle_noise,
@@ -198,27 +185,10 @@ class WbcTrackingEnv:
         fallbacks = wbc.stats.fallbacks
         res = env.step_wbc(lambda: wbc.command(plan, t, residual))
         self.frame, self.steps = t, self.steps + 1
-        sim = res.state
-        truth = ref.truth_frame(t)
-        err = imitation_errors(sim, truth, cfg.anchor_xy)
-        imit = imitation_reward(err, ROOT_VEL_WEIGHTS if cfg.root_vel_reward
-                                else IMITATION_WEIGHTS)
-        pw = power(sim)
-        reward = imit - cfg.power_weight * pw
-        terminated = res.unstable or has_fallen(sim, truth.body_pos,
-                                                max_distance=cfg.fall_distance,
-                                                min_root_height=cfg.min_root_height,
-                                                anchor_xy=cfg.anchor_xy)
-        truncated = not terminated and (t >= ref.num_frames - 1
-                                        or self.steps >= cfg.episode_frames)
-        obs = env.observation(ref, min(t + 1, ref.num_frames - 1))
-        if res.unstable:  # a diverged state must not reach the trainer's buffers
-            np.nan_to_num(obs, copy=False, nan=0.0, posinf=0.0, neginf=0.0)
-        info: dict = {"imitation": imit, "power": pw, "reward_task": reward, "frame": t,
-                      "ref": self.ref_index, "unstable": res.unstable,
-                      "qp_fallback": float(wbc.stats.fallbacks > fallbacks)}
-        info.update({f"amp_{k}": v for k, v in sim.amp_inputs().items()})
-        return obs, (0.0 if res.unstable else reward), terminated, truncated, info
+        obs, reward, terminated, truncated, info = score_step(env, ref, self.ref_index, t,
+                                                              self.steps, res, cfg)
+        info["qp_fallback"] = float(wbc.stats.fallbacks > fallbacks)
+        return obs, reward, terminated, truncated, info
 
 
 def make_wbc_env(index: int, refs: Sequence[Reference], seed: int = 0,
