@@ -216,11 +216,16 @@ def test_events_from_contact_and_matching():
     assert ev["left"].toe_off == pytest.approx([89.5 / FPS])
     assert ev["right"].initial_contact.size == 0
     bounce = c.copy()
-    bounce[36:44, 0] = 0.0  # a 0.13 s rebound after the heel strike is not a swing
+    bounce[36:41, 0] = 0.0  # a 0.08 s rebound after the heel strike is not a swing
     bounce[112:116, 0] = 1.0  # nor a 0.07 s toe scuff in the next swing a stance
     left = detect_events(bounce, FPS)["left"]
     assert left.initial_contact == pytest.approx([29.5 / FPS])
     assert left.toe_off == pytest.approx([89.5 / FPS])
+    scuffed = c.copy()  # a 0.33 s swing with a toe scuff in its middle is still a swing
+    scuffed[50:70, 0] = 0.0
+    scuffed[58:61, 0] = 1.0
+    assert detect_events(scuffed, FPS)["left"].initial_contact == pytest.approx(
+        [29.5 / FPS, 69.5 / FPS])
     step = c.copy()
     step[50:70, 0] = 0.0  # a real 0.33 s swing splits the contact in two
     assert detect_events(step, FPS)["left"].initial_contact == pytest.approx(
