@@ -181,6 +181,10 @@ class ArtifactOut(BaseModel):
 class TokenIn(BaseModel):
     email: str
     password: str
+    organization: str | None = Field(
+        default=None, max_length=120,
+        description="the organization's name; needed only when the email has accounts with "
+                    "this password in several organizations")
 
 
 class KeyOut(BaseModel):

@@ -6,6 +6,7 @@ from datetime import timedelta
 from typing import Annotated
 
 from fastapi import APIRouter, Header, HTTPException, Request, Response, status
+from sqlalchemy.exc import IntegrityError
 
 from api import ratelimit
 from api.deps import KEY_CACHE, KEY_COOKIE, Admin, Caller
@@ -19,18 +20,30 @@ router = APIRouter(tags=["auth"])
 
 
 @router.post("/auth/token", response_model=NewKeyOut,
-             responses={429: {"model": ErrorOut, "description": "too many wrong passwords"}})
+             responses={409: {"model": ErrorOut, "description": "the password is right for "
+                              "this email in several organizations: name one"},
+                        429: {"model": ErrorOut, "description": "too many wrong passwords"}})
 def sign_in(body: TokenIn, request: Request) -> NewKeyOut:
     """Exchange email and password for a bearer token (expires after GRIP_TOKEN_TTL_H).
-    After GRIP_SIGNIN_LIMIT wrong passwords from one address, or for one email, 429."""
+    Emails are unique per organization: without `organization` the password picks the
+    account, and a password right for several of the email's accounts gets a 409 asking for
+    the organization. After GRIP_SIGNIN_LIMIT wrong passwords from one address, or for one
+    email, 429."""
     limit = get_settings().signin_limit
     who = (ratelimit.client_address(request),)
     email = (body.email.strip().lower()[:254],)
     ratelimit.check("signin-address", limit, *who)
     ratelimit.check("signin-email", limit, *email)
     with transaction() as db:
-        got = accounts.sign_in(db, body.email, body.password,
-                               timedelta(hours=get_settings().token_ttl_h))
+        try:
+            got = accounts.sign_in(db, body.email, body.password,
+                                   timedelta(hours=get_settings().token_ttl_h),
+                                   body.organization)
+        except accounts.AmbiguousEmailError as e:
+            raise HTTPException(status.HTTP_409_CONFLICT,
+                                f"{e.email} has accounts with this password in several "
+                                f"organizations ({', '.join(e.organizations)}): sign in "
+                                f"with `organization` set to one of them") from e
         if got is None:
             ratelimit.count_failure("signin-address", limit, *who)
             ratelimit.count_failure("signin-email", limit, *email)
@@ -110,17 +123,25 @@ def list_users(who: Admin) -> list[UserOut]:
                 for u in accounts.users(db, who.organization_id)]
 
 
-@router.post("/users", response_model=UserOut, status_code=201)
+@router.post("/users", response_model=UserOut, status_code=201,
+             responses={409: {"model": ErrorOut, "description": "the organization has an "
+                              "account with this email"}})
 def create_user(who: Admin, body: UserIn) -> UserOut:
-    """Add a user to the organization (with a password to sign in with, optionally)."""
+    """Add a user to the organization (with a password to sign in with, optionally). Emails
+    are unique per organization: one that another organization uses is not this one's
+    business and does not stop it."""
+    taken = HTTPException(status.HTTP_409_CONFLICT,
+                          f"{body.email} already has an account in this organization")
     with transaction() as db:
-        if accounts.email_taken(db, body.email):
-            raise HTTPException(status.HTTP_409_CONFLICT, f"{body.email} already has an account")
+        if accounts.email_taken(db, who.organization_id, body.email):
+            raise taken
         org = db.get(accounts.Organization, who.organization_id)
         try:
             user = accounts.get_or_create_user(db, body.email, org.name, body.role)
             if body.password:
                 accounts.set_password(db, user, body.password)
+        except IntegrityError as e:  # made by a concurrent request since the check
+            raise taken from e
         except ValueError as e:
             raise HTTPException(status.HTTP_422_UNPROCESSABLE_CONTENT, str(e)) from e
         return UserOut.model_validate(user, from_attributes=True)

@@ -53,25 +53,28 @@ def create_key(
 @admin_app.command("set-password")
 def set_password(
     email: str = typer.Option(...),
+    org: str = typer.Option(None, help="the user's organization (needed when the email has "
+                                       "accounts in several)"),
     password: str = typer.Option(..., prompt=True, hide_input=True, confirmation_prompt=True,
                                  envvar="GRIP_NEW_PASSWORD"),
 ) -> None:
     """Set a user's password (for signing in at POST /api/v1/auth/token)."""
-    from sqlalchemy import select
-
     from services.store import accounts
     from services.store.db import transaction
-    from services.store.models import User
 
     with transaction() as db:
-        user = db.scalar(select(User).where(User.email == email.strip().lower()))
-        if user is None:
-            raise _fail(f"no user {email}; create one with grip admin create-key", 2)
         try:
+            user = accounts.user_by_email(db, email, org)
+            if user is None:
+                where = f" in organization {org}" if org else ""
+                raise _fail(f"no user {email}{where}; create one with grip admin create-key", 2)
             accounts.set_password(db, user, password)
+            org = user.organization.name
+        except accounts.AmbiguousEmailError as e:
+            raise _fail(f"{e}: give --org", 2) from e
         except ValueError as e:
             raise _fail(str(e), 2) from e
-    typer.echo(f"password set for {email}")
+    typer.echo(f"password set for {email} (organization {org})")
 
 
 def first_key() -> str | None:

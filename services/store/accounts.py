@@ -41,24 +41,55 @@ def get_or_create_org(db: Session, name: str) -> Organization:
     return org
 
 
-def get_or_create_user(db: Session, email: str, org_name: str = DEFAULT_ORG,
-                       role: str = Role.admin.value) -> User:
-    """The user with `email` (created in `org_name` with `role` when new). An existing user
-    in another organization is an error: emails are unique across the platform."""
+class AmbiguousEmailError(ValueError):
+    """An email that belongs to users of several organizations, where none was named."""
+
+    def __init__(self, email: str, organizations: list[str]) -> None:
+        self.email, self.organizations = email, organizations
+        super().__init__(f"{email} has accounts in {len(organizations)} organizations "
+                         f"({', '.join(organizations)}): name the organization")
+
+
+def normalise_email(email: str) -> str:
+    """The stored form of an email (trimmed, lower-cased); ValueError when it is none."""
     email = email.strip().lower()
     if "@" not in email or len(email) > 254:
         raise ValueError(f"{email!r} is not an email address")
+    return email
+
+
+def get_or_create_user(db: Session, email: str, org_name: str = DEFAULT_ORG,
+                       role: str = Role.admin.value) -> User:
+    """The user with `email` in organization `org_name` (created there with `role` when new).
+    Emails are unique per organization: the same address may have an account in another."""
+    email = normalise_email(email)
     if role not in {r.value for r in Role}:
         raise ValueError(f"role {role!r}: use one of {', '.join(r.value for r in Role)}")
     org = get_or_create_org(db, org_name)
-    user = db.scalar(select(User).where(User.email == email))
+    user = db.scalar(select(User).where(User.organization_id == org.id, User.email == email))
     if user is None:
         user = User(organization_id=org.id, email=email, role=role)
         db.add(user)
         db.flush()
-    elif user.organization_id != org.id:
-        raise ValueError(f"{email} already belongs to another organization")
     return user
+
+
+def users_by_email(db: Session, email: str, org_name: str | None = None) -> list[User]:
+    """The users with `email` (in organization `org_name` only, when given), by id."""
+    q = select(User).where(User.email == email.strip().lower()).order_by(User.id)
+    if org_name is not None:
+        q = q.join(Organization, Organization.id == User.organization_id).where(
+            Organization.name == org_name.strip())
+    return list(db.scalars(q))
+
+
+def user_by_email(db: Session, email: str, org_name: str | None = None) -> User | None:
+    """The one user with `email` (in `org_name` when given); None when there is none, and
+    AmbiguousEmailError when several organizations have it and none was named."""
+    found = users_by_email(db, email, org_name)
+    if len(found) > 1:
+        raise AmbiguousEmailError(found[0].email, sorted(u.organization.name for u in found))
+    return found[0] if found else None
 
 
 def set_password(db: Session, user: User, password: str) -> None:
@@ -92,12 +123,21 @@ def authenticate(db: Session, key: str, now: datetime | None = None) -> Principa
                      key_id=row.id, expires_at=row.expires_at)
 
 
-def sign_in(db: Session, email: str, password: str, ttl: timedelta) -> tuple[str, ApiKey] | None:
-    """A token for a correct email and password, else None."""
-    user = db.scalar(select(User).where(User.email == email.strip().lower()))
-    if not verify_password(user.password_hash if user else None, password) or user is None:
+def sign_in(db: Session, email: str, password: str, ttl: timedelta,
+            org_name: str | None = None) -> tuple[str, ApiKey] | None:
+    """A token for a correct email and password, else None. Without `org_name` the password
+    picks the account among the organizations that have the email; AmbiguousEmailError when it is
+    right for several (only someone who knows the password learns that)."""
+    candidates = users_by_email(db, email, org_name)
+    if not candidates:
+        verify_password(None, password)  # the cost of a real check: no hint that none exists
         return None
-    return issue_key(db, user, name="sign-in", kind=KeyKind.token, ttl=ttl)
+    matched = [u for u in candidates if verify_password(u.password_hash, password)]
+    if len(matched) > 1:
+        raise AmbiguousEmailError(matched[0].email, sorted(u.organization.name for u in matched))
+    if not matched:
+        return None
+    return issue_key(db, matched[0], name="sign-in", kind=KeyKind.token, ttl=ttl)
 
 
 def revoke_key(db: Session, organization_id: int, key_id: int) -> ApiKey | None:
@@ -131,6 +171,7 @@ def users(db: Session, organization_id: int) -> list[User]:
                            .order_by(User.id)))
 
 
-def email_taken(db: Session, email: str) -> bool:
-    """Whether an account has this e-mail address (compared lower-cased, trimmed)."""
-    return db.scalar(select(User.id).where(User.email == email.strip().lower())) is not None
+def email_taken(db: Session, organization_id: int, email: str) -> bool:
+    """Whether the organization has an account with this email (trimmed, lower-cased)."""
+    return db.scalar(select(User.id).where(User.organization_id == organization_id,
+                                           User.email == email.strip().lower())) is not None

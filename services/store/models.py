@@ -89,12 +89,16 @@ class Organization(Base):
 
 class User(Base):
     __tablename__ = "users"
-    __table_args__ = (CheckConstraint(_in("role", Role), name="ck_users_role"),)
+    __table_args__ = (
+        CheckConstraint(_in("role", Role), name="ck_users_role"),
+        # one account per email in an organization; the same email may exist in another
+        UniqueConstraint("organization_id", "email", name="uq_users_org_email"),
+    )
 
     id: Mapped[int] = mapped_column(primary_key=True)
     organization_id: Mapped[int] = mapped_column(
         ForeignKey("organizations.id", ondelete="CASCADE"), index=True)
-    email: Mapped[str] = mapped_column(String(254), unique=True)
+    email: Mapped[str] = mapped_column(String(254), index=True)
     role: Mapped[str] = mapped_column(String(16), default=Role.clinician.value)
     password_hash: Mapped[str | None] = mapped_column(String(255))  # argon2id
     created_at: Mapped[datetime] = mapped_column(default=utcnow)

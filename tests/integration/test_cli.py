@@ -42,9 +42,8 @@ def test_create_key_prints_the_key_last(stack: Stack) -> None:
     with stack.client(lines[-1]) as c:
         assert c.get("/me")["role"] == "clinician"
         assert c.http.get("/api/v1/users").status_code == 403  # admins only
-    bad = stack.cli("admin", "create-key", "--email", "a@clinic-a.test", "--org", "clinic-b",
-                    check=False)
-    assert bad.returncode == 2 and "another organization" in bad.stderr
+    bad = stack.cli("admin", "create-key", "--email", "not an address", check=False)
+    assert bad.returncode == 2 and "'not an address' is not an email address" in bad.stderr
 
 
 @needs_weights

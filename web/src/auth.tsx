@@ -12,7 +12,8 @@ interface AuthValue {
   user: User | null;
   /** true while a stored key is being checked on load */
   checking: boolean;
-  signIn(email: string, password: string): Promise<void>;
+  /** `organization` only where the email has accounts with this password in several */
+  signIn(email: string, password: string, organization?: string): Promise<void>;
   signInWithKey(key: string): Promise<void>;
   signOut(): Promise<void>;
 }
@@ -59,8 +60,9 @@ export function AuthProvider({ children }: { children: ReactNode }) {
       api,
       user,
       checking,
-      async signIn(email, password) {
-        const got = await new Api(null).post<SignedIn>("/auth/token", { email, password });
+      async signIn(email, password, organization) {
+        const body = organization ? { email, password, organization } : { email, password };
+        const got = await new Api(null).post<SignedIn>("/auth/token", body);
         await adopt(got.key, got.id);
       },
       async signInWithKey(k) {

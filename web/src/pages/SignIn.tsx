@@ -1,5 +1,8 @@
-// Sign in with email and password (a token from POST /auth/token), or with an API key.
+// Sign in with email and password (a token from POST /auth/token), or with an API key. Emails
+// are unique per organization: the organization is asked for only when the API answers 409
+// (the password is right for the email's accounts in several organizations).
 import { useState, type FormEvent } from "react";
+import { ApiError } from "../api/client";
 import { Navigate, useLocation, useNavigate } from "react-router";
 import { useAuth } from "../auth";
 import { Field } from "../components/Field";
@@ -11,6 +14,8 @@ export function SignInPage() {
   const from = (location.state as { from?: string } | null)?.from ?? "/sessions";
   const [email, setEmail] = useState("");
   const [password, setPassword] = useState("");
+  const [organization, setOrganization] = useState("");
+  const [askOrganization, setAskOrganization] = useState(false);
   const [key, setKey] = useState("");
   const [error, setError] = useState<string | null>(null);
   const [busy, setBusy] = useState(false);
@@ -25,6 +30,7 @@ export function SignInPage() {
       await how();
       navigate(from, { replace: true });
     } catch (err) {
+      if (err instanceof ApiError && err.status === 409) setAskOrganization(true);
       setError((err as Error).message);
     } finally {
       setBusy(false);
@@ -34,7 +40,7 @@ export function SignInPage() {
   return (
     <main id="main" className="signin">
       <h1>GRIP gait dashboard</h1>
-      <form className="card" onSubmit={submit(() => signIn(email, password))} aria-labelledby="signin-title">
+      <form className="card" onSubmit={submit(() => signIn(email, password, askOrganization ? organization.trim() : undefined))} aria-labelledby="signin-title">
         <h2 id="signin-title">Sign in</h2>
         <Field label="Email" name="email">
           <input type="email" autoComplete="username" required value={email} onChange={(e) => setEmail(e.target.value)} />
@@ -48,6 +54,11 @@ export function SignInPage() {
             onChange={(e) => setPassword(e.target.value)}
           />
         </Field>
+        {askOrganization && (
+          <Field label="Organization" name="organization" hint="your email has accounts in several">
+            <input required value={organization} onChange={(e) => setOrganization(e.target.value)} />
+          </Field>
+        )}
         {error && (
           <p className="error-note" role="alert">
             {error}
