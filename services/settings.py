@@ -6,6 +6,7 @@ from functools import lru_cache
 from pathlib import Path
 from typing import Literal
 
+from pydantic import Field
 from pydantic_settings import BaseSettings, SettingsConfigDict
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -60,6 +61,8 @@ class Settings(BaseSettings):
     auth_cache_s: float = 5.0  # verified keys are trusted this long per API process (0: off)
 
     # workers
+    embedded_worker_nice: int = Field(10, ge=0, le=19)  # serve --with-worker: the worker's
+    # CPU priority this many nice steps below the API's (0: the same)
     run_budget_base_s: float = 300.0  # per-run time limit: base + per_session_s × duration
     run_budget_per_session_s: float = 3.0
     run_queue_allowance_s: float = 3600.0  # deadline = queued + allowance + budget

@@ -12,6 +12,7 @@ from fastapi import APIRouter, Header, HTTPException, Query, Request, status
 from fastapi.concurrency import run_in_threadpool
 from fastapi.responses import Response, StreamingResponse
 
+from api.cache import RESULTS, json_response
 from api.deps import Caller, owned
 from api.errors import Unprocessable
 from api.ranges import blob_response
@@ -126,8 +127,9 @@ async def run_events(who: Caller, run_id: RowId, request: Request) -> StreamingR
             responses={409: {"model": ErrorOut}, 422: {"model": ErrorOut}})
 def run_frames(who: Caller, run_id: RowId,
                start: Annotated[int, Query(ge=0)] = 0,
-               stop: Annotated[int | None, Query(ge=1)] = None) -> FramesOut:
-    """Per-frame results for frames [start, stop) (at most 3600 per request)."""
+               stop: Annotated[int | None, Query(ge=1)] = None) -> Response:
+    """Per-frame results for frames [start, stop) (at most 3600 per request; a succeeded
+    run's results never change, so their encoding is cached)."""
     run = _succeeded(_run(run_id, who))
     total = run.num_frames or 0
     stop = min(total, start + MAX_FRAMES_PER_REQUEST) if stop is None else stop
@@ -143,21 +145,30 @@ def run_frames(who: Caller, run_id: RowId,
                                                      "frames per request; page with start"})
     if problems:
         raise Unprocessable("invalid frame range", problems)
-    with reading() as db:
-        data = frames.read_frames(db, run.id, run.frame_layout, start, stop)
-    fields = {k: np.round(v.astype(np.float64), DECIMALS).tolist() for k, v in data.items()}
-    return FramesOut(run_id=run.id, fps=run.fps, num_frames=total, start=start, stop=stop,
-                     fields=fields)
+
+    def encode() -> bytes:
+        with reading() as db:
+            data = frames.read_frames(db, run.id, run.frame_layout, start, stop)
+        fields = {k: np.round(v.astype(np.float64), DECIMALS).tolist() for k, v in data.items()}
+        return FramesOut(run_id=run.id, fps=run.fps, num_frames=total, start=start, stop=stop,
+                         fields=fields).model_dump_json().encode()
+
+    return json_response(RESULTS.get_or_make(("frames", run.id, start, stop), encode))
 
 
 @router.get("/runs/{run_id}/metrics", response_model=MetricsOut,
             responses={409: {"model": ErrorOut}})
-def run_metrics(who: Caller, run_id: RowId) -> MetricsOut:
+def run_metrics(who: Caller, run_id: RowId) -> Response:
     run = _succeeded(_run(run_id, who))
-    with reading() as db:
-        row = db.get(RunMetrics, run.id)
-    return MetricsOut(run_id=run.id, model_version=run.model_version,
-                      metrics=row.metrics if row else {}, timings=dict(run.timings or {}))
+
+    def encode() -> bytes:
+        with reading() as db:
+            row = db.get(RunMetrics, run.id)
+        return MetricsOut(run_id=run.id, model_version=run.model_version,
+                          metrics=row.metrics if row else {},
+                          timings=dict(run.timings or {})).model_dump_json().encode()
+
+    return json_response(RESULTS.get_or_make(("metrics", run.id), encode))
 
 
 @router.get("/runs/{run_id}/artifacts", response_model=list[ArtifactOut])

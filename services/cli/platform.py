@@ -90,14 +90,21 @@ def first_key() -> str | None:
         return key
 
 
-def _supervised_worker(concurrency: int):  # noqa: ANN202 (workers.supervise.Supervisor)
-    """The embedded worker, restarted (with backoff) whenever its parent process dies."""
+def _supervised_worker(concurrency: int, nice: int):  # noqa: ANN202 (a Supervisor)
+    """The embedded worker, restarted (with backoff) whenever its parent process dies, `nice`
+    steps below the API in CPU priority (its pool and beat inherit it): on a machine's few
+    cores a run then takes what the API leaves, instead of starving its requests."""
     from workers.embedded_broker import die_with_parent
     from workers.supervise import Supervisor
 
+    def preexec() -> None:
+        die_with_parent()
+        if nice > 0:
+            os.nice(nice)
+
     cmd = [sys.executable, "-m", "services.cli.platform", "worker",
            "--concurrency", str(concurrency)]
-    return Supervisor(cmd, env=os.environ.copy(), preexec=die_with_parent).start()
+    return Supervisor(cmd, env=os.environ.copy(), preexec=preexec).start()
 
 
 def serve(
@@ -119,7 +126,7 @@ def serve(
     host, port = host or s.host, port or s.port
     upgrade()
     broker = embedded_broker.ensure(s.resolved_var_dir()) if s.embedded_broker else None
-    worker = _supervised_worker(concurrency) if with_worker else None
+    worker = _supervised_worker(concurrency, s.embedded_worker_nice) if with_worker else None
     try:
         url = f"http://{host}:{port}"
         typer.echo(f"GRIP API on {url}  (docs: {url}/docs)")
@@ -185,12 +192,15 @@ def bench_api(
     session_seconds: float = typer.Option(60.0, help="length of the uploaded session"),
     rate: float = typer.Option(100.0, help="GET requests per second"),
     duration: float = typer.Option(60.0, help="seconds of GET load"),
+    mode: str = typer.Option("idle worker", help="during the GET load: 'idle worker' (serve "
+                             "--with-worker, nothing processing), 'plain' (grip serve alone) "
+                             "or 'busy' (a run processing throughout)"),
 ) -> None:
     """Upload → succeeded latency with one worker, and GET latency p50/p95/p99 under load."""
     from services.cli.bench_api import bench_api as run
 
     run(api_url=api_url, key=key, session_seconds=session_seconds, rate=rate,
-        duration=duration)
+        duration=duration, mode=mode)
 
 
 def bench_chaos(

@@ -47,6 +47,12 @@ def test_fresh_embedded_stack_prints_url_and_first_key_and_stops_cleanly(
         assert is_up(socket_path(tmp_path / "var"))
         workers = _children(proc.pid)
         assert workers  # the worker (and the broker) run beside the API
+        worker = [p for p in workers if b" worker" in Path(f"/proc/{p}/cmdline").read_bytes()
+                  .replace(b"\0", b" ")]
+        assert len(worker) == 1, workers
+        # a run takes the CPU the API leaves (GRIP_EMBEDDED_WORKER_NICE, 10 steps lower)
+        api_nice = os.getpriority(os.PRIO_PROCESS, proc.pid)
+        assert os.getpriority(os.PRIO_PROCESS, worker[0]) == min(19, api_nice + 10)
     finally:
         proc.send_signal(signal.SIGTERM)
         assert proc.wait(timeout=60) == 0
