@@ -3,6 +3,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import os
 import signal
 import sys
@@ -90,6 +91,18 @@ def first_key() -> str | None:
         return key
 
 
+def lower_priority(nice: int) -> None:
+    """This process `nice` steps lower in CPU priority, its autogroup too: the worker runs in
+    a session of its own, and where the kernel groups sessions (sched_autogroup_enabled)
+    CPU is shared between groups first, so the process's nice alone would not yield to the
+    API (sched(7)). Children and threads inherit both."""
+    if nice <= 0:
+        return
+    os.nice(nice)
+    with contextlib.suppress(OSError):  # no autogroups (kernel or sandbox): nice suffices
+        Path("/proc/self/autogroup").write_text(str(nice))
+
+
 def _supervised_worker(concurrency: int, nice: int):  # noqa: ANN202 (a Supervisor)
     """The embedded worker, restarted (with backoff) whenever its parent process dies, `nice`
     steps below the API in CPU priority (its pool and beat inherit it): on a machine's few
@@ -99,8 +112,7 @@ def _supervised_worker(concurrency: int, nice: int):  # noqa: ANN202 (a Supervis
 
     def preexec() -> None:
         die_with_parent()
-        if nice > 0:
-            os.nice(nice)
+        lower_priority(nice)
 
     cmd = [sys.executable, "-m", "services.cli.platform", "worker",
            "--concurrency", str(concurrency)]

@@ -53,6 +53,10 @@ def test_fresh_embedded_stack_prints_url_and_first_key_and_stops_cleanly(
         # a run takes the CPU the API leaves (GRIP_EMBEDDED_WORKER_NICE, 10 steps lower)
         api_nice = os.getpriority(os.PRIO_PROCESS, proc.pid)
         assert os.getpriority(os.PRIO_PROCESS, worker[0]) == min(19, api_nice + 10)
+        group = Path(f"/proc/{worker[0]}/autogroup")  # its session's group, where there are
+        if group.exists() and Path("/proc/sys/kernel/sched_autogroup_enabled").read_text() \
+                .strip() == "1":
+            assert group.read_text().split()[-1] == "10"
     finally:
         proc.send_signal(signal.SIGTERM)
         assert proc.wait(timeout=60) == 0
