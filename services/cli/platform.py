@@ -3,6 +3,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import os
 import signal
 import sys
@@ -53,25 +54,28 @@ def create_key(
 @admin_app.command("set-password")
 def set_password(
     email: str = typer.Option(...),
+    org: str = typer.Option(None, help="the user's organization (needed when the email has "
+                                       "accounts in several)"),
     password: str = typer.Option(..., prompt=True, hide_input=True, confirmation_prompt=True,
                                  envvar="GRIP_NEW_PASSWORD"),
 ) -> None:
     """Set a user's password (for signing in at POST /api/v1/auth/token)."""
-    from sqlalchemy import select
-
     from services.store import accounts
     from services.store.db import transaction
-    from services.store.models import User
 
     with transaction() as db:
-        user = db.scalar(select(User).where(User.email == email.strip().lower()))
-        if user is None:
-            raise _fail(f"no user {email}; create one with grip admin create-key", 2)
         try:
+            user = accounts.user_by_email(db, email, org)
+            if user is None:
+                where = f" in organization {org}" if org else ""
+                raise _fail(f"no user {email}{where}; create one with grip admin create-key", 2)
             accounts.set_password(db, user, password)
+            org = user.organization.name
+        except accounts.AmbiguousEmailError as e:
+            raise _fail(f"{e}: give --org", 2) from e
         except ValueError as e:
             raise _fail(str(e), 2) from e
-    typer.echo(f"password set for {email}")
+    typer.echo(f"password set for {email} (organization {org})")
 
 
 def first_key() -> str | None:
@@ -87,14 +91,32 @@ def first_key() -> str | None:
         return key
 
 
-def _supervised_worker(concurrency: int):  # noqa: ANN202 (workers.supervise.Supervisor)
-    """The embedded worker, restarted (with backoff) whenever its parent process dies."""
+def lower_priority(nice: int) -> None:
+    """This process `nice` steps lower in CPU priority, its autogroup too: the worker runs in
+    a session of its own, and where the kernel groups sessions (sched_autogroup_enabled)
+    CPU is shared between groups first, so the process's nice alone would not yield to the
+    API (sched(7)). Children and threads inherit both."""
+    if nice <= 0:
+        return
+    os.nice(nice)
+    with contextlib.suppress(OSError):  # no autogroups (kernel or sandbox): nice suffices
+        Path("/proc/self/autogroup").write_text(str(nice))
+
+
+def _supervised_worker(concurrency: int, nice: int):  # noqa: ANN202 (a Supervisor)
+    """The embedded worker, restarted (with backoff) whenever its parent process dies, `nice`
+    steps below the API in CPU priority (its pool and beat inherit it): on a machine's few
+    cores a run then takes what the API leaves, instead of starving its requests."""
     from workers.embedded_broker import die_with_parent
     from workers.supervise import Supervisor
 
+    def preexec() -> None:
+        die_with_parent()
+        lower_priority(nice)
+
     cmd = [sys.executable, "-m", "services.cli.platform", "worker",
            "--concurrency", str(concurrency)]
-    return Supervisor(cmd, env=os.environ.copy(), preexec=die_with_parent).start()
+    return Supervisor(cmd, env=os.environ.copy(), preexec=preexec).start()
 
 
 def serve(
@@ -116,7 +138,7 @@ def serve(
     host, port = host or s.host, port or s.port
     upgrade()
     broker = embedded_broker.ensure(s.resolved_var_dir()) if s.embedded_broker else None
-    worker = _supervised_worker(concurrency) if with_worker else None
+    worker = _supervised_worker(concurrency, s.embedded_worker_nice) if with_worker else None
     try:
         url = f"http://{host}:{port}"
         typer.echo(f"GRIP API on {url}  (docs: {url}/docs)")
@@ -182,12 +204,15 @@ def bench_api(
     session_seconds: float = typer.Option(60.0, help="length of the uploaded session"),
     rate: float = typer.Option(100.0, help="GET requests per second"),
     duration: float = typer.Option(60.0, help="seconds of GET load"),
+    mode: str = typer.Option("idle worker", help="during the GET load: 'idle worker' (serve "
+                             "--with-worker, nothing processing), 'plain' (grip serve alone) "
+                             "or 'busy' (a run processing throughout)"),
 ) -> None:
     """Upload → succeeded latency with one worker, and GET latency p50/p95/p99 under load."""
     from services.cli.bench_api import bench_api as run
 
     run(api_url=api_url, key=key, session_seconds=session_seconds, rate=rate,
-        duration=duration)
+        duration=duration, mode=mode)
 
 
 def bench_chaos(
