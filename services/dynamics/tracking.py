@@ -91,13 +91,7 @@ class TrackingEnv:
     def __init__(self, refs: Sequence[Reference], *, seed: int = 0,
                  terrain: Terrain | None = None, physics_hz: int = PHYSICS_HZ,
                  control_hz: int = CONTROL_HZ, config: TrackingConfig | None = None) -> None:
-        if not refs:
-            raise ValueError("TrackingEnv needs at least one reference")
-        for r in refs:
-            if r.truth is None:
-                raise ValueError(f"reference {r.name!r} has no truth; training needs it")
-            if r.num_frames < 2:
-                raise ValueError(f"reference {r.name!r} is shorter than 2 frames")
+        check_references(refs, "TrackingEnv")
         self.refs = list(refs)
         self.config = config or TrackingConfig()
         self.rng = np.random.default_rng(seed)
@@ -143,6 +137,17 @@ class TrackingEnv:
         res = env.step(env.base_targets(ref, t, cfg.control) + action)
         self.frame, self.steps = t, self.steps + 1
         return score_step(env, ref, self.ref_index, t, self.steps, res, cfg)
+
+
+def check_references(refs: Sequence[Reference], owner: str) -> None:
+    """Raise unless `refs` is a non-empty list of references with truth and a step each."""
+    if not refs:
+        raise ValueError(f"{owner} needs at least one reference")
+    for r in refs:
+        if r.truth is None:
+            raise ValueError(f"reference {r.name!r} has no truth; training needs it")
+        if r.num_frames < 2:
+            raise ValueError(f"reference {r.name!r} is shorter than 2 frames")
 
 
 def choose_start(rng: np.random.Generator, refs: Sequence[Reference], cfg: TrackingConfig,

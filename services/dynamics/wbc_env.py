@@ -23,7 +23,12 @@ from services.dynamics.contact_plan import ContactPlan, build_plan
 from services.dynamics.env import CONTROL_HZ, OBS_DIM, PHYSICS_HZ, HumanoidEnv
 from services.dynamics.reference import Reference
 from services.dynamics.terrain import Terrain
-from services.dynamics.tracking import TrackingConfig, choose_start, score_step
+from services.dynamics.tracking import (
+    TrackingConfig,
+    check_references,
+    choose_start,
+    score_step,
+)
 from services.dynamics.wbc import WholeBodyController
 from services.dynamics.wbc_config import ACTION_DIM, ACTION_LAYOUT, WbcResidual
 
@@ -117,13 +122,8 @@ class WbcTrackingEnv:
                  terrain: Terrain | None = None, physics_hz: int = PHYSICS_HZ,
                  control_hz: int = CONTROL_HZ, config: TrackingConfig | None = None,
                  bounds: ResidualBounds = QP_BOUNDS) -> None:
-        if not refs:
-            raise ValueError("WbcTrackingEnv needs at least one reference")
+        check_references(refs, "WbcTrackingEnv")
         for r in refs:
-            if r.truth is None:
-                raise ValueError(f"reference {r.name!r} has no truth; training needs it")
-            if r.num_frames < 2:
-                raise ValueError(f"reference {r.name!r} is shorter than 2 frames")
             if abs(r.fps - control_hz) > 1e-9:  # the plan's frames are the control steps
                 raise ValueError(f"reference {r.name!r} is at {r.fps} fps; the QP base steps "
                                  f"at control_hz={control_hz}")
