@@ -1,9 +1,10 @@
 """The whole-body inverse-dynamics controller under DynamicsNet: one QP per 60 Hz control step.
 
 Variables x = [q̈ (75), φ (3 per support point)], the support forces in units of a quarter of
-the body weight (so both blocks are of order one). Solved by daqp, a dense dual active-set
-solver, once per control step between mj_step1 and mj_step2 (`HumanoidEnv.step_wbc`); the
-torques are held over the physics substeps.
+the body weight (so both blocks are of order one). Solved once per control step between
+mj_step1 and mj_step2 (`HumanoidEnv.step_wbc`) by daqp, a dense dual active-set solver, with
+q̈ eliminated exactly where no inequality on it binds (wbc_qp.py); the torques are held over
+the physics substeps. This module sets the task targets, wbc_qp.py builds and solves the QP.
 
 Equalities:
 * the floating base, M[:6] q̈ + h[:6] = Jcᵀ[:6] f: no actuation at the root, so the only
@@ -32,7 +33,6 @@ from __future__ import annotations
 import math
 import time
 
-import daqp
 import mujoco
 import numpy as np
 
@@ -41,6 +41,7 @@ from services.body.skeleton import FOOT_JOINTS
 from services.dynamics.com_path import feasible_com
 from services.dynamics.contact_plan import ContactPlan
 from services.dynamics.footholds import Footholds
+from services.dynamics.wbc_qp import QpSolver, QpTasks, QpWeights
 from services.dynamics.wbc_config import (
     ACTION_DIM,
     ACTION_LAYOUT,
@@ -68,8 +69,6 @@ SEEK_DEPTH_M = 0.02
 SEEK_MPS = 0.2
 ORI_GAIN = 0.25  # share of the swing position gain the swing foot's orientation gets
 MAX_CORNER_FORCE = 20.0  # quarter body weights
-_EQ = 5  # daqp's sense flag of an equality row
-_BIG = 1e9
 _BOTTOM = np.array([[sx, sy, -1.0] for sx in (-1, 1) for sy in (-1, 1)])
 
 class WholeBodyController:
@@ -104,6 +103,14 @@ class WholeBodyController:
         self.hinge_q = hum.QPOS_HINGE_ADR
         self.hinge_v = hum.QVEL_HINGE_ADR
         self._M = np.zeros((hum.NV, hum.NV))
+        g = self.g  # the q̈ cost's diagonal: regularisation, root, orientation, posture
+        self._diag = np.full(hum.NV, g.w_reg)
+        self._diag[0:3] += g.w_root
+        self._diag[3:6] += g.w_ori
+        self._diag[self.hinge_v] += g.w_posture
+        self.qp = QpSolver(model, data, self.lim_dof, QpWeights(
+            self.f_scale, spec.mass_kg, g.w_force, g.w_com, g.w_angmom, FRICTION,
+            MIN_CORNER_FORCE_N / self.f_scale, MAX_CORNER_FORCE))
         self.control_dt = control_dt
         self.q_lo = hum.JOINT_RANGE[:, 0] + LIMIT_MARGIN
         self.q_hi = hum.JOINT_RANGE[:, 1] - LIMIT_MARGIN
@@ -181,123 +188,74 @@ class WholeBodyController:
             self.prepare(plan)
         stance, swing, corners = self._contact_sets(plan, t)
         self.footholds.update(plan, t, stance, self._com_plan[t])
-        nf = 3 * sum(len(c) for c in corners)
-        n = hum.NV + nf
-        H = np.zeros((n, n))
-        f = np.zeros(n)
-        self._motion_costs(H, f, plan, t, residual, swing)
-        if nf:
-            jf = slice(hum.NV, n)
-            H[jf, jf][np.diag_indices(nf)] = self.g.w_force
-            self._centroidal_costs(H[jf, jf], f[jf], plan, t, np.vstack(corners)[:, 1:])
-        Jc, A_eq, b_eq = self._equalities(H, f, stance, corners, h)
-        A, bl, bu, sense = self._constraints(Jc, A_eq, b_eq, h)
-        x, _, flag, _ = daqp.solve(H, f, A, bu, bl, sense)
+        sol = self.qp.solve(self._M, h, self.tasks(plan, t, residual, stance, swing, corners))
         self.stats.solve_s += time.perf_counter() - t0
-        if flag < 1 or not np.all(np.isfinite(x)):
+        if sol is None:
             self.stats.fallbacks += 1
             self.last_forces = np.zeros((0, 3))
             self.last_corners = np.zeros((0, 3))
             return self.fallback(plan, t)
-        q_acc, phi = x[: hum.NV], x[hum.NV :]
-        self.last_forces = phi.reshape(-1, 3) * self.f_scale
+        self.last_forces = sol.phi.reshape(-1, 3) * self.f_scale
         self.last_corners = np.vstack(corners)[:, 1:] if corners else np.zeros((0, 3))
-        tau_dof = self._M[6:] @ q_acc + h[6:] - Jc[:, 6:].T @ phi
-        return np.clip(tau_dof[self.dof - 6], -self.lim, self.lim)
+        return np.clip(sol.tau_dof[self.dof - 6], -self.lim, self.lim)
 
-    def _motion_costs(self, H: np.ndarray, f: np.ndarray, plan: ContactPlan, t: int,
-                      residual: WbcResidual, swing: list[int]) -> None:
-        """Costs on q̈ (in place on the leading block of H, f): regularisation, root position
-        and orientation, posture, swing feet."""
+    def tasks(self, plan: ContactPlan, t: int, residual: WbcResidual, stance: list[int],
+              swing: list[int], corners: list[np.ndarray]) -> QpTasks:
+        """This state's task targets in QP form (wbc_qp.QpTasks) for the contact sets of
+        `_contact_sets`."""
+        tasks = self._motion_tasks(plan, t, residual, swing)
+        self._stance_tasks(tasks, stance, corners)
+        if corners:
+            tasks.points = np.vstack(corners)
+            self._centroidal_targets(tasks, plan, t)
+        return tasks
+
+    def _motion_tasks(self, plan: ContactPlan, t: int, residual: WbcResidual,
+                      swing: list[int]) -> QpTasks:
+        """Costs on q̈: regularisation, root position and orientation, posture (diagonal),
+        swing feet (rows)."""
         d, g, nv = self.d, self.g, hum.NV
         qv = d.qvel
-        Hq, fq = H[:nv, :nv], f[:nv]
-        Hq[np.diag_indices(nv)] += g.w_reg
-        Hq[np.arange(3), np.arange(3)] += g.w_root
-        fq[0:3] -= g.w_root * self._root_acc(plan, t, residual)
+        lin = np.zeros(nv)
+        lin[0:3] = -g.w_root * self._root_acc(plan, t, residual)
         R0 = d.xmat[self.root].reshape(3, 3)
         e = self._rot_error(plan.root_quat[t], d.xquat[self.root], R0)
         alpha = R0.T @ (g.ori_kp * e + g.ori_kd * (plan.root_ang_vel[t] - R0 @ qv[3:6]))
-        Hq[np.arange(3, 6), np.arange(3, 6)] += g.w_ori
-        fq[3:6] -= g.w_ori * alpha
+        lin[3:6] = -g.w_ori * alpha
         q_t = np.clip(plan.hinge_pos[t] + residual.posture, self.q_lo, self.q_hi)
         qdd = (plan.hinge_acc[t] + g.posture_kp * _wrap(q_t - d.qpos[self.hinge_q])
                + g.posture_kd * (plan.hinge_vel[t] - qv[self.hinge_v]))
-        Hq[self.hinge_v, self.hinge_v] += g.w_posture
-        fq[self.hinge_v] -= g.w_posture * qdd
+        lin[self.hinge_v] = -g.w_posture * qdd
+        rows = []
         for side in swing:
             J, bias = self._point_jac(self.feet[side], d.xpos[self.feet[side]], dot=True)
-            a = self._swing_acc(plan, t, side, residual, J @ qv) - bias
-            Hq += g.w_swing * (J.T @ J)
-            fq -= g.w_swing * (J.T @ a)
+            rows.append((g.w_swing, J, self._swing_acc(plan, t, side, residual, J @ qv) - bias))
+        lo, hi = self._acc_bounds()
+        return QpTasks(self._diag, lin, rows, [], np.zeros((0, 4)), np.zeros(3), np.zeros(3),
+                       np.zeros(3), lo, hi)
 
-    def _equalities(self, H: np.ndarray, f: np.ndarray, stance: list[int],
-                    corners: list[np.ndarray], h: np.ndarray
-                    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """The contact Jacobian (scaled forces → generalised forces), and the equality rows:
-        the floating base, and per stance foot its no-slip rows (a foot on an edge adds its
-        roll onto the sole as a cost to H, f)."""
-        d, g, nv = self.d, self.g, hum.NV
+    def _stance_tasks(self, tasks: QpTasks, stance: list[int], corners: list[np.ndarray]
+                      ) -> None:
+        """Per stance foot its no-slip equalities (a foot on an edge adds its roll onto the
+        sole as a cost row)."""
+        d, g = self.d, self.g
         qv = d.qvel
-        n = H.shape[0]
-        Jc = np.zeros((n - nv, nv))
-        k = 0
-        rows, rhs = [], []
         for side, pts in zip(stance, corners, strict=True):
-            for p in pts:
-                Jc[k : k + 3] = self._point_jac(int(p[0]), p[1:])[0][:3] * self.f_scale
-                k += 3
             body = self.feet[side]
             J, bias = self._point_jac(body, pts[:, 1:].mean(axis=0), dot=True)
             v = J @ qv
-            row = np.zeros((6, n))
-            row[:, :nv] = J
             if side in self._supported:  # flat on the floor: held still, and back to where it
                 a = np.zeros(6)  # settled horizontally if the soft friction let it creep
                 a[:2] = -g.stance_kp * (d.xpos[body, :2] - self._pins[side]) - g.stance_kd * v[:2]
-                rows.append(row)
-                rhs.append(a - bias)
+                tasks.eq.append((J, a - bias))
                 continue
             # on an edge: no slip of the edge (3 rows); the roll onto the sole is a cost, so a
             # heel strike can roll flat under the ankle
-            rows.append(row[:3])
-            rhs.append(-g.stance_kd * v[:3] - bias[:3])
+            tasks.eq.append((J[:3], -g.stance_kd * v[:3] - bias[:3]))
             n_sole = d.xmat[body].reshape(3, 3)[:, 2]
             alpha = (g.flat_kp * np.cross(n_sole, np.array([0.0, 0.0, 1.0]))
                      - g.flat_kd * v[3:] - bias[3:])
-            H[:nv, :nv] += g.w_flat * (J[3:].T @ J[3:])
-            f[:nv] -= g.w_flat * (J[3:].T @ alpha)
-        base = np.zeros((6, n))
-        base[:, nv:] = -Jc[:, :6].T
-        base[:, :nv] = self._M[:6]
-        return Jc, np.vstack([base, *rows]), np.concatenate([-h[:6], *rhs])
-
-    def _constraints(self, Jc: np.ndarray, A_eq: np.ndarray, b_eq: np.ndarray, h: np.ndarray
-                     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """daqp's (A, lower, upper, sense): simple bounds on q̈ (joint limits) and φ (normal
-        force), then the equalities, the friction pyramids and the torque limits."""
-        nv = hum.NV
-        nc = Jc.shape[0] // 3
-        n = nv + 3 * nc
-        fr = np.zeros((4 * nc, n))
-        for c in range(nc):
-            ix, iy, iz = nv + 3 * c, nv + 3 * c + 1, nv + 3 * c + 2
-            fr[4 * c, [ix, iz]] = [1.0, -FRICTION]
-            fr[4 * c + 1, [ix, iz]] = [-1.0, -FRICTION]
-            fr[4 * c + 2, [iy, iz]] = [1.0, -FRICTION]
-            fr[4 * c + 3, [iy, iz]] = [-1.0, -FRICTION]
-        tau = np.zeros((nv - 6, n))
-        tau[:, nv:] = -Jc[:, 6:].T
-        tau[:, :nv] = self._M[6:]
-        fmin = MIN_CORNER_FORCE_N / self.f_scale
-        lo_q, hi_q = self._acc_bounds()
-        bl = np.concatenate([lo_q, np.tile([-_BIG, -_BIG, fmin], nc), b_eq,
-                             np.full(4 * nc, -_BIG), -self.lim_dof - h[6:]])
-        bu = np.concatenate([hi_q, np.tile([_BIG, _BIG, MAX_CORNER_FORCE], nc), b_eq,
-                             np.zeros(4 * nc), self.lim_dof - h[6:]])
-        sense = np.zeros(bl.shape[0], dtype=np.int32)
-        sense[n : n + A_eq.shape[0]] = _EQ
-        return np.vstack([A_eq, fr, tau]), bl, bu, sense
+            tasks.rows.append((g.w_flat, J[3:], alpha))
 
     def _acc_bounds(self) -> tuple[np.ndarray, np.ndarray]:
         """Bounds (75,) on q̈ that keep every hinge inside its range over the next control
@@ -355,34 +313,23 @@ class WholeBodyController:
         self.footholds.prepare(plan)
         self._plan = plan
 
-    def _centroidal_costs(self, H: np.ndarray, f: np.ndarray, plan: ContactPlan, t: int,
-                          points: np.ndarray) -> None:
-        """Costs on the contact forces: the centre of mass tracks the plan's (its acceleration
-        is Σf/m + g exactly), and the centroidal angular momentum is damped
-        (L̇ = Σ (p − c) × f)."""
+    def _centroidal_targets(self, tasks: QpTasks, plan: ContactPlan, t: int) -> None:
+        """The centre of mass tracks the plan's (its acceleration is Σf/m + g exactly), and
+        the centroidal angular momentum is damped (L̇ = Σ (p − c) × f)."""
         if self._plan is not plan:
             self.prepare(plan)
         m, d, g = self.m, self.d, self.g
         mujoco.mj_subtreeVel(m, d)
         c = d.subtree_com[self.root].copy()
-        cdot = d.subtree_linvel[self.root].copy()
-        L = d.subtree_angmom[self.root].copy()
+        cdot = d.subtree_linvel[self.root]
+        L = d.subtree_angmom[self.root]
         target = self._com_plan[t].copy()
         target[:2] += self.footholds.shift
         a_com = (self._com_plan_acc[t] + g.com_kp * (target - c)
                  + g.com_kd * (self._com_plan_vel[t] - cdot))
-        nf = 3 * points.shape[0]
-        mass = self.weight_n / 9.81
-        A = np.tile(np.eye(3), points.shape[0]) * (self.f_scale / mass)
-        b = a_com - np.array([0.0, 0.0, -9.81])
-        r = points - c
-        skew = np.zeros((3, nf))
-        for k, (x, y, z) in enumerate(r):
-            skew[:, 3 * k : 3 * k + 3] = [[0.0, -z, y], [z, 0.0, -x], [-y, x, 0.0]]
-        skew *= self.f_scale
-        bL = -g.angmom_kd * L
-        H[:nf, :nf] += g.w_com * (A.T @ A) + g.w_angmom * (skew.T @ skew)
-        f[:nf] -= g.w_com * (A.T @ b) + g.w_angmom * (skew.T @ bL)
+        tasks.com = c
+        tasks.com_acc = a_com - np.array([0.0, 0.0, -9.81])
+        tasks.angmom_rate = -g.angmom_kd * L
 
     def fallback(self, plan: ContactPlan, t: int) -> np.ndarray:
         """PD on the plan's hinge angles plus gravity and bias compensation: torques (69,)

@@ -8,6 +8,7 @@ import pytest
 
 from services.body import humanoid as hum
 from services.dynamics import wbc as wbc_mod
+from services.dynamics import wbc_qp
 from services.dynamics.contact_plan import build_plan
 from services.dynamics.env import HumanoidEnv
 from services.dynamics.reference import Reference, standing_reference
@@ -86,7 +87,7 @@ def test_stance_feet_do_not_slip_under_a_push():
 
 def test_a_failed_solve_falls_back_to_pd_and_is_counted(monkeypatch):
     ref, plan, env, ctrl = _standing(0.5)
-    monkeypatch.setattr(wbc_mod.daqp, "solve",
+    monkeypatch.setattr(wbc_qp.daqp, "solve",
                         lambda *a, **k: (np.full(a[0].shape[0], np.nan), 0.0, -1, {}))
     res = env.step_wbc(lambda: ctrl.command(plan, 1))
     assert ctrl.stats.solves == 1 and ctrl.stats.fallbacks == 1

@@ -1,0 +1,257 @@
+"""The numerics of the whole-body controller's QP (wbc.py): its blocks from one step's task
+targets (`QpTasks`), and a fast solve that gives the full QP's minimiser.
+
+Variables x = [q̈ (nv), φ (3 per support point)], φ in units of `f_scale` newtons. The costs on
+q̈ are a diagonal plus a few weighted rows (swing feet, a foot on an edge rolling flat), so its
+Hessian D + Lᵀ W L is inverted by the Woodbury identity; the costs on φ are dense but small.
+Equalities: the floating base M[:6] q̈ − Jcᵀ[:6] φ = −h[:6] and the stance feet's J q̈ = b.
+Inequalities: bounds on φ (normal force) and its friction pyramids; bounds on q̈ (joint limits)
+and the torque limits −lim ≤ M[6:] q̈ + h[6:] − Jcᵀ[6:] φ ≤ lim.
+
+`QpSolver.solve` first drops the inequalities on q̈. Without them q̈ enters only the costs and
+the equalities, so it is eliminated exactly (the KKT system's Schur complement), leaving a QP
+in φ alone (3 per support point, at most a few dozen variables) with Hessian Hf + Fᵀ S⁻¹ F,
+S = E H_q⁻¹ Eᵀ. Its minimiser, with the q̈ it implies, is the full QP's whenever that q̈ keeps
+the dropped rows: a relaxation's minimiser that is feasible for the full problem is the full
+problem's, and the QP is strictly convex, so that minimiser is unique. When a dropped row is
+broken (a joint at its limit, a torque at its limit) the full QP is solved as it stands.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import daqp
+import mujoco
+import numpy as np
+
+_EQ = 5  # daqp's sense flag of an equality row
+_BIG = 1e9
+
+
+@dataclass
+class QpTasks:
+    """One control step's task targets in QP form.
+
+    `diag`, `lin`: the q̈ cost's diagonal Hessian and linear term (regularisation, root,
+    orientation, posture); `rows`: weighted least-squares costs (w, J (k, nv), a (k,)) adding
+    ½ w ‖J q̈ − a‖²; `eq`: the stance feet's equalities (J (k, nv), b (k,)); `points` (nc, 4):
+    support points as rows (body, x, y, z); `com` the centre of mass, `com_acc` its target
+    acceleration less gravity and `angmom_rate` the target rate of the centroidal angular
+    momentum; `lo_q`, `hi_q` (nv,) bounds on q̈.
+    """
+
+    diag: np.ndarray
+    lin: np.ndarray
+    rows: list[tuple[float, np.ndarray, np.ndarray]]
+    eq: list[tuple[np.ndarray, np.ndarray]]
+    points: np.ndarray
+    com: np.ndarray
+    com_acc: np.ndarray
+    angmom_rate: np.ndarray
+    lo_q: np.ndarray
+    hi_q: np.ndarray
+
+
+@dataclass(frozen=True)
+class QpWeights:
+    """The constants of the QP: force units and weights, friction and force bounds."""
+
+    f_scale: float  # N per unit of φ
+    mass: float  # kg
+    w_force: float
+    w_com: float
+    w_angmom: float
+    friction: float
+    f_min: float  # unit of φ
+    f_max: float
+
+
+@dataclass
+class QpSolution:
+    """The minimiser (q̈, φ), the contact Jacobian (3 nc, nv) in units of φ, and the joint
+    torques (nv − 6,) in DoF order (unclipped)."""
+
+    q_acc: np.ndarray
+    phi: np.ndarray
+    Jc: np.ndarray
+    tau_dof: np.ndarray
+
+
+class QpSolver:
+    """The QP of one controller (module docstring); `full_solves` counts the steps that
+    needed the full QP."""
+
+    def __init__(self, model: mujoco.MjModel, data: mujoco.MjData, lim_dof: np.ndarray,
+                 weights: QpWeights) -> None:
+        self.m, self.d = model, data
+        self.nv = model.nv
+        self.lim_dof = lim_dof
+        self.w = weights
+        self._jl = np.zeros((3, self.nv))
+        self._jr = np.zeros((3, self.nv))
+        self._friction: dict[int, np.ndarray] = {}
+        self.full_solves = 0
+
+    # -- blocks ------------------------------------------------------------------------------
+
+    def contact_jacobian(self, points: np.ndarray) -> np.ndarray:
+        """Jc (3 nc, nv), rows of the support points' linear Jacobians times f_scale: one
+        mj_jacBody per body, moved to each point by J_p = J_body − [p − x_body]× J_rot."""
+        nc = points.shape[0]
+        Jc = np.empty((nc, 3, self.nv))
+        bodies = points[:, 0].astype(int)
+        for b in np.unique(bodies):
+            k = bodies == b
+            mujoco.mj_jacBody(self.m, self.d, self._jl, self._jr, int(b))
+            r = points[k, 1:] - self.d.xpos[b]
+            rx, ry, rz = r[:, 0:1], r[:, 1:2], r[:, 2:3]
+            jx, jy, jz = self._jr
+            Jc[k, 0] = self._jl[0] - (ry * jz - rz * jy)
+            Jc[k, 1] = self._jl[1] - (rz * jx - rx * jz)
+            Jc[k, 2] = self._jl[2] - (rx * jy - ry * jx)
+        return Jc.reshape(3 * nc, self.nv) * self.w.f_scale
+
+    def force_costs(self, tasks: QpTasks) -> tuple[np.ndarray, np.ndarray]:
+        """(Hf, ff) on φ: the centre of mass's acceleration Σf/m + g on its target, the
+        centroidal angular momentum's rate Σ (p − c) × f on its target, regularisation."""
+        w = self.w
+        nc = tasks.points.shape[0]
+        nf = 3 * nc
+        s = w.f_scale / w.mass
+        x, y, z = (tasks.points[:, 1:] - tasks.com).T
+        skew = np.zeros((3, nc, 3))
+        skew[0, :, 1], skew[0, :, 2] = -z, y
+        skew[1, :, 0], skew[1, :, 2] = z, -x
+        skew[2, :, 0], skew[2, :, 1] = -y, x
+        skew = skew.reshape(3, nf) * w.f_scale
+        Hf = (w.w_com * s * s) * np.kron(np.ones((nc, nc)), np.eye(3))
+        Hf += w.w_angmom * (skew.T @ skew)
+        Hf[np.diag_indices(nf)] += w.w_force
+        ff = -(w.w_com * s) * np.tile(tasks.com_acc, nc) - w.w_angmom * (skew.T @ tasks.angmom_rate)
+        return Hf, ff
+
+    def _friction_rows(self, nc: int) -> np.ndarray:
+        """The friction pyramids' rows (4 nc, 3 nc) on φ: |fx|, |fy| ≤ μ fz."""
+        rows = self._friction.get(nc)
+        if rows is None:
+            rows = np.zeros((4 * nc, 3 * nc))
+            for c in range(nc):
+                ix, iy, iz = 3 * c, 3 * c + 1, 3 * c + 2
+                rows[4 * c, [ix, iz]] = [1.0, -self.w.friction]
+                rows[4 * c + 1, [ix, iz]] = [-1.0, -self.w.friction]
+                rows[4 * c + 2, [iy, iz]] = [1.0, -self.w.friction]
+                rows[4 * c + 3, [iy, iz]] = [-1.0, -self.w.friction]
+            self._friction[nc] = rows
+        return rows
+
+    def _force_bounds(self, nc: int) -> tuple[np.ndarray, np.ndarray]:
+        lo = np.tile([-_BIG, -_BIG, self.w.f_min], nc)
+        hi = np.tile([_BIG, _BIG, self.w.f_max], nc)
+        return lo, hi
+
+    # -- solves ------------------------------------------------------------------------------
+
+    def solve(self, M: np.ndarray, h: np.ndarray, tasks: QpTasks) -> QpSolution | None:
+        """The full QP's minimiser (module docstring), or None where daqp finds none."""
+        Jc = self.contact_jacobian(tasks.points)
+        Hf, ff = self.force_costs(tasks)
+        sol = self._reduced(M, h, tasks, Jc, Hf, ff)
+        if sol is not None:
+            tau = sol.tau_dof
+            if (np.all(sol.q_acc >= tasks.lo_q) and np.all(sol.q_acc <= tasks.hi_q)
+                    and np.all(np.abs(tau) <= self.lim_dof)):
+                return sol
+        self.full_solves += 1
+        return self._full(M, h, tasks, Jc, Hf, ff)
+
+    def _low_rank(self, tasks: QpTasks) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The weighted rows stacked: L (k, nv), their weights (k,), targets (k,)."""
+        if not tasks.rows:
+            return np.zeros((0, self.nv)), np.zeros(0), np.zeros(0)
+        L = np.vstack([J for _, J, _ in tasks.rows])
+        wv = np.concatenate([np.full(len(a), w) for w, _, a in tasks.rows])
+        a = np.concatenate([a for _, _, a in tasks.rows])
+        return L, wv, a
+
+    def _equalities(self, M: np.ndarray, h: np.ndarray, tasks: QpTasks
+                    ) -> tuple[np.ndarray, np.ndarray]:
+        """E (m, nv), e (m,): the floating base's rows first (their φ part is −Jcᵀ[:6]),
+        then the stance feet's."""
+        E = np.vstack([M[:6], *(J for J, _ in tasks.eq)])
+        e = np.concatenate([-h[:6], *(b for _, b in tasks.eq)])
+        return E, e
+
+    def _reduced(self, M: np.ndarray, h: np.ndarray, tasks: QpTasks, Jc: np.ndarray,
+                 Hf: np.ndarray, ff: np.ndarray) -> QpSolution | None:
+        """The QP without its inequalities on q̈, q̈ eliminated; None where it has no
+        solution."""
+        L, wv, a = self._low_rank(tasks)
+        d = tasks.diag
+        fq = tasks.lin - L.T @ (wv * a)
+        E, e = self._equalities(M, h, tasks)
+        m = E.shape[0]
+        X = np.column_stack([E.T, fq])
+        Y = X / d[:, None]  # H_q⁻¹ X by Woodbury: D⁻¹X − D⁻¹Lᵀ (W⁻¹ + L D⁻¹ Lᵀ)⁻¹ L D⁻¹X
+        try:
+            if L.shape[0]:
+                U = L / d
+                C = U @ L.T
+                C[np.diag_indices(L.shape[0])] += 1.0 / wv
+                Y -= U.T @ np.linalg.solve(C, L @ Y)
+            YE, Yf = Y[:, :m], Y[:, m]
+            Fb = -Jc[:, :6].T  # the base rows' φ part (the feet's is zero)
+            R = np.zeros((m, 1 + Fb.shape[1]))
+            R[:, 0] = e + E @ Yf
+            R[:6, 1:] = Fb
+            G = np.linalg.solve(E @ YE, R)  # S⁻¹ [e + E H_q⁻¹ fq, F]
+        except np.linalg.LinAlgError:
+            return None
+        nf = Fb.shape[1]
+        if nf:
+            Hr = Hf + Fb.T @ G[:6, 1:]
+            Hr = 0.5 * (Hr + Hr.T)
+            fr = ff - Fb.T @ G[:6, 0]
+            lo, hi = self._force_bounds(nf // 3)
+            nfr = 4 * (nf // 3)
+            bl = np.concatenate([lo, np.full(nfr, -_BIG)])
+            bu = np.concatenate([hi, np.zeros(nfr)])
+            phi, _, flag, _ = daqp.solve(Hr, fr, self._friction_rows(nf // 3), bu, bl,
+                                         np.zeros(nf + nfr, dtype=np.int32))
+            if flag < 1 or not np.all(np.isfinite(phi)):
+                return None
+            lam = G[:, 0] - G[:, 1:] @ phi
+        else:
+            phi, lam = np.zeros(0), G[:, 0]
+        q_acc = YE @ lam - Yf
+        tau = M[6:] @ q_acc + h[6:] - Jc[:, 6:].T @ phi
+        return QpSolution(q_acc, phi, Jc, tau)
+
+    def _full(self, M: np.ndarray, h: np.ndarray, tasks: QpTasks, Jc: np.ndarray,
+              Hf: np.ndarray, ff: np.ndarray) -> QpSolution | None:
+        """The whole QP in daqp's form: simple bounds on q̈ and φ, then the equalities, the
+        friction pyramids and the torque limits as rows."""
+        nv, nf = self.nv, Jc.shape[0]
+        n = nv + nf
+        L, wv, a = self._low_rank(tasks)
+        H = np.zeros((n, n))
+        H[:nv, :nv] = L.T @ (wv[:, None] * L)
+        H[np.arange(nv), np.arange(nv)] += tasks.diag
+        H[nv:, nv:] = Hf
+        f = np.concatenate([tasks.lin - L.T @ (wv * a), ff])
+        E, e = self._equalities(M, h, tasks)
+        A_eq = np.hstack([E, np.zeros((E.shape[0], nf))])
+        A_eq[:6, nv:] = -Jc[:, :6].T
+        fr = np.hstack([np.zeros((4 * (nf // 3), nv)), self._friction_rows(nf // 3)])
+        tau = np.hstack([M[6:], -Jc[:, 6:].T])
+        lo_f, hi_f = self._force_bounds(nf // 3)
+        bl = np.concatenate([tasks.lo_q, lo_f, e, np.full(fr.shape[0], -_BIG),
+                             -self.lim_dof - h[6:]])
+        bu = np.concatenate([tasks.hi_q, hi_f, e, np.zeros(fr.shape[0]), self.lim_dof - h[6:]])
+        sense = np.zeros(bl.shape[0], dtype=np.int32)
+        sense[n : n + E.shape[0]] = _EQ
+        x, _, flag, _ = daqp.solve(H, f, np.vstack([A_eq, fr, tau]), bu, bl, sense)
+        if flag < 1 or not np.all(np.isfinite(x)):
+            return None
+        q_acc, phi = x[:nv], x[nv:]
+        return QpSolution(q_acc, phi, Jc, M[6:] @ q_acc + h[6:] - Jc[:, 6:].T @ phi)
