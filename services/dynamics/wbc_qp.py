@@ -24,6 +24,7 @@ from dataclasses import dataclass
 import daqp
 import mujoco
 import numpy as np
+from scipy.linalg import lapack
 
 _EQ = 5  # daqp's sense flag of an equality row
 _BIG = 1e9
@@ -90,7 +91,7 @@ class QpSolver:
         self.w = weights
         self._jl = np.zeros((3, self.nv))
         self._jr = np.zeros((3, self.nv))
-        self._friction: dict[int, np.ndarray] = {}
+        self._const: dict[int, tuple[np.ndarray, ...]] = {}
         self.full_solves = 0
 
     # -- blocks ------------------------------------------------------------------------------
@@ -99,56 +100,59 @@ class QpSolver:
         """Jc (3 nc, nv), rows of the support points' linear Jacobians times f_scale: one
         mj_jacBody per body, moved to each point by J_p = J_body − [p − x_body]× J_rot."""
         nc = points.shape[0]
-        Jc = np.empty((nc, 3, self.nv))
         bodies = points[:, 0].astype(int)
-        for b in np.unique(bodies):
-            k = bodies == b
-            mujoco.mj_jacBody(self.m, self.d, self._jl, self._jr, int(b))
-            r = points[k, 1:] - self.d.xpos[b]
-            rx, ry, rz = r[:, 0:1], r[:, 1:2], r[:, 2:3]
-            jx, jy, jz = self._jr
-            Jc[k, 0] = self._jl[0] - (ry * jz - rz * jy)
-            Jc[k, 1] = self._jl[1] - (rz * jx - rx * jz)
-            Jc[k, 2] = self._jl[2] - (rx * jy - ry * jx)
-        return Jc.reshape(3 * nc, self.nv) * self.w.f_scale
+        if nc and bodies.min() == bodies.max():  # the usual case: one body per support set
+            groups = [(int(bodies[0]), slice(None))]
+        else:
+            groups = [(int(b), bodies == b) for b in np.unique(bodies)]
+        Jc = np.empty((nc, 3, self.nv))
+        for b, k in groups:
+            mujoco.mj_jacBody(self.m, self.d, self._jl, self._jr, b)
+            Jc[k] = self._jl - _skew(points[k, 1:] - self.d.xpos[b]) @ self._jr
+        Jc = Jc.reshape(3 * nc, self.nv)
+        Jc *= self.w.f_scale
+        return Jc
 
     def force_costs(self, tasks: QpTasks) -> tuple[np.ndarray, np.ndarray]:
         """(Hf, ff) on φ: the centre of mass's acceleration Σf/m + g on its target, the
         centroidal angular momentum's rate Σ (p − c) × f on its target, regularisation."""
         w = self.w
         nc = tasks.points.shape[0]
-        nf = 3 * nc
-        s = w.f_scale / w.mass
-        x, y, z = (tasks.points[:, 1:] - tasks.com).T
-        skew = np.zeros((3, nc, 3))
-        skew[0, :, 1], skew[0, :, 2] = -z, y
-        skew[1, :, 0], skew[1, :, 2] = z, -x
-        skew[2, :, 0], skew[2, :, 1] = -y, x
-        skew = skew.reshape(3, nf) * w.f_scale
-        Hf = (w.w_com * s * s) * np.kron(np.ones((nc, nc)), np.eye(3))
-        Hf += w.w_angmom * (skew.T @ skew)
-        Hf[np.diag_indices(nf)] += w.w_force
-        ff = -(w.w_com * s) * np.tile(tasks.com_acc, nc) - w.w_angmom * (skew.T @ tasks.angmom_rate)
+        skew = _skew(tasks.points[:, 1:] - tasks.com)  # (nc, 3, 3): [p − c]×
+        skew = skew.transpose(1, 0, 2).reshape(3, 3 * nc)
+        skew *= w.f_scale
+        Hf = skew.T @ skew
+        Hf *= w.w_angmom
+        Hf += self._blocks(nc)[0]
+        ff = skew.T @ tasks.angmom_rate
+        ff *= -w.w_angmom
+        ff.reshape(nc, 3)[:] -= (w.w_com * w.f_scale / w.mass) * tasks.com_acc
         return Hf, ff
 
-    def _friction_rows(self, nc: int) -> np.ndarray:
-        """The friction pyramids' rows (4 nc, 3 nc) on φ: |fx|, |fy| ≤ μ fz."""
-        rows = self._friction.get(nc)
-        if rows is None:
+    def _blocks(self, nc: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray,
+                                        np.ndarray]:
+        """The constant blocks of nc support points: the force cost's constant Hessian
+        (regularisation and the centre of mass's w_com s² Σ_ij φ_iᵀ φ_j), the friction
+        pyramids' rows (4 nc, 3 nc) on φ (|fx|, |fy| ≤ μ fz), the bounds (lower, upper) on φ
+        and the friction rows, and daqp's sense flags of the φ-only QP (all inequalities)."""
+        blocks = self._const.get(nc)
+        if blocks is None:
+            w = self.w
+            s = w.f_scale / w.mass
+            H0 = (w.w_com * s * s) * np.kron(np.ones((nc, nc)), np.eye(3))
+            H0[np.diag_indices(3 * nc)] += w.w_force
             rows = np.zeros((4 * nc, 3 * nc))
             for c in range(nc):
                 ix, iy, iz = 3 * c, 3 * c + 1, 3 * c + 2
-                rows[4 * c, [ix, iz]] = [1.0, -self.w.friction]
-                rows[4 * c + 1, [ix, iz]] = [-1.0, -self.w.friction]
-                rows[4 * c + 2, [iy, iz]] = [1.0, -self.w.friction]
-                rows[4 * c + 3, [iy, iz]] = [-1.0, -self.w.friction]
-            self._friction[nc] = rows
-        return rows
-
-    def _force_bounds(self, nc: int) -> tuple[np.ndarray, np.ndarray]:
-        lo = np.tile([-_BIG, -_BIG, self.w.f_min], nc)
-        hi = np.tile([_BIG, _BIG, self.w.f_max], nc)
-        return lo, hi
+                rows[4 * c, [ix, iz]] = [1.0, -w.friction]
+                rows[4 * c + 1, [ix, iz]] = [-1.0, -w.friction]
+                rows[4 * c + 2, [iy, iz]] = [1.0, -w.friction]
+                rows[4 * c + 3, [iy, iz]] = [-1.0, -w.friction]
+            lo = np.concatenate([np.tile([-_BIG, -_BIG, w.f_min], nc), np.full(4 * nc, -_BIG)])
+            hi = np.concatenate([np.tile([_BIG, _BIG, w.f_max], nc), np.zeros(4 * nc)])
+            blocks = (H0, rows, lo, hi, np.zeros(7 * nc, dtype=np.int32))
+            self._const[nc] = blocks
+        return blocks
 
     # -- solves ------------------------------------------------------------------------------
 
@@ -185,46 +189,57 @@ class QpSolver:
     def _reduced(self, M: np.ndarray, h: np.ndarray, tasks: QpTasks, Jc: np.ndarray,
                  Hf: np.ndarray, ff: np.ndarray) -> QpSolution | None:
         """The QP without its inequalities on q̈, q̈ eliminated; None where it has no
-        solution."""
-        L, wv, a = self._low_rank(tasks)
+        solution. With H_q = D + Lᵀ W L, E q̈ + F φ = e (F: −Jcᵀ[:6] on the base rows, zero on
+        the feet's) and S = E H_q⁻¹ Eᵀ: for given φ the minimising q̈ = H_q⁻¹ (Eᵀ λ − fq), λ =
+        S⁻¹ (e + E H_q⁻¹ fq − F φ), and what is left of the cost is ½ φᵀ (Hf + Fᵀ S⁻¹ F) φ +
+        (ff − Fᵀ S⁻¹ (e + E H_q⁻¹ fq))ᵀ φ."""
         d = tasks.diag
-        fq = tasks.lin - L.T @ (wv * a)
         E, e = self._equalities(M, h, tasks)
         m = E.shape[0]
-        X = np.column_stack([E.T, fq])
-        Y = X / d[:, None]  # H_q⁻¹ X by Woodbury: D⁻¹X − D⁻¹Lᵀ (W⁻¹ + L D⁻¹ Lᵀ)⁻¹ L D⁻¹X
-        try:
-            if L.shape[0]:
-                U = L / d
-                C = U @ L.T
-                C[np.diag_indices(L.shape[0])] += 1.0 / wv
-                Y -= U.T @ np.linalg.solve(C, L @ Y)
-            YE, Yf = Y[:, :m], Y[:, m]
-            Fb = -Jc[:, :6].T  # the base rows' φ part (the feet's is zero)
-            R = np.zeros((m, 1 + Fb.shape[1]))
-            R[:, 0] = e + E @ Yf
-            R[:6, 1:] = Fb
-            G = np.linalg.solve(E @ YE, R)  # S⁻¹ [e + E H_q⁻¹ fq, F]
-        except np.linalg.LinAlgError:
+        Y = np.empty((self.nv, m + 1))  # H_q⁻¹ [Eᵀ, fq]: D⁻¹ X − D⁻¹ Lᵀ (W⁻¹ + L D⁻¹ Lᵀ)⁻¹ L D⁻¹ X
+        Y[:, :m] = E.T
+        if tasks.rows:
+            L, wv, a = self._low_rank(tasks)
+            Y[:, m] = tasks.lin - L.T @ (wv * a)
+            Y /= d[:, None]
+            U = L / d
+            C = U @ L.T
+            C[np.diag_indices(L.shape[0])] += 1.0 / wv
+            _, CY, info = lapack.dposv(C, L @ Y)
+            if info:
+                return None
+            Y -= U.T @ CY
+        else:
+            Y[:, m] = tasks.lin
+            Y /= d[:, None]
+        YE, Yf = Y[:, :m], Y[:, m]
+        nf = Jc.shape[0]
+        R = np.zeros((m, 1 + nf))  # [e + E H_q⁻¹ fq, F]
+        R[:, 0] = E @ Yf
+        R[:, 0] += e
+        R[:6, 1:] = Jc[:, :6].T
+        R[:6, 1:] *= -1.0
+        _, G, info = lapack.dposv(E @ YE, R)  # S⁻¹ R
+        if info:
             return None
-        nf = Fb.shape[1]
         if nf:
-            Hr = Hf + Fb.T @ G[:6, 1:]
-            Hr = 0.5 * (Hr + Hr.T)
-            fr = ff - Fb.T @ G[:6, 0]
-            lo, hi = self._force_bounds(nf // 3)
-            nfr = 4 * (nf // 3)
-            bl = np.concatenate([lo, np.full(nfr, -_BIG)])
-            bu = np.concatenate([hi, np.zeros(nfr)])
-            phi, _, flag, _ = daqp.solve(Hr, fr, self._friction_rows(nf // 3), bu, bl,
-                                         np.zeros(nf + nfr, dtype=np.int32))
+            Fb = R[:6, 1:]
+            Hr = Fb.T @ G[:6, 1:]
+            Hr += Hr.T
+            Hr *= 0.5
+            Hr += Hf
+            _, rows, lo, hi, sense = self._blocks(nf // 3)
+            phi, _, flag, _ = daqp.solve(Hr, ff - Fb.T @ G[:6, 0], rows, hi, lo, sense)
             if flag < 1 or not np.all(np.isfinite(phi)):
                 return None
             lam = G[:, 0] - G[:, 1:] @ phi
         else:
             phi, lam = np.zeros(0), G[:, 0]
-        q_acc = YE @ lam - Yf
-        tau = M[6:] @ q_acc + h[6:] - Jc[:, 6:].T @ phi
+        q_acc = YE @ lam
+        q_acc -= Yf
+        tau = M[6:] @ q_acc
+        tau += h[6:]
+        tau -= Jc[:, 6:].T @ phi
         return QpSolution(q_acc, phi, Jc, tau)
 
     def _full(self, M: np.ndarray, h: np.ndarray, tasks: QpTasks, Jc: np.ndarray,
@@ -242,12 +257,11 @@ class QpSolver:
         E, e = self._equalities(M, h, tasks)
         A_eq = np.hstack([E, np.zeros((E.shape[0], nf))])
         A_eq[:6, nv:] = -Jc[:, :6].T
-        fr = np.hstack([np.zeros((4 * (nf // 3), nv)), self._friction_rows(nf // 3)])
+        _, rows, lo, hi, _ = self._blocks(nf // 3)
+        fr = np.hstack([np.zeros((4 * (nf // 3), nv)), rows])
         tau = np.hstack([M[6:], -Jc[:, 6:].T])
-        lo_f, hi_f = self._force_bounds(nf // 3)
-        bl = np.concatenate([tasks.lo_q, lo_f, e, np.full(fr.shape[0], -_BIG),
-                             -self.lim_dof - h[6:]])
-        bu = np.concatenate([tasks.hi_q, hi_f, e, np.zeros(fr.shape[0]), self.lim_dof - h[6:]])
+        bl = np.concatenate([tasks.lo_q, lo[:nf], e, lo[nf:], -self.lim_dof - h[6:]])
+        bu = np.concatenate([tasks.hi_q, hi[:nf], e, hi[nf:], self.lim_dof - h[6:]])
         sense = np.zeros(bl.shape[0], dtype=np.int32)
         sense[n : n + E.shape[0]] = _EQ
         x, _, flag, _ = daqp.solve(H, f, np.vstack([A_eq, fr, tau]), bu, bl, sense)
@@ -255,3 +269,16 @@ class QpSolver:
             return None
         q_acc, phi = x[:nv], x[nv:]
         return QpSolution(q_acc, phi, Jc, M[6:] @ q_acc + h[6:] - Jc[:, 6:].T @ phi)
+
+
+_SKEW_ROWS = np.array([0, 0, 1, 1, 2, 2])
+_SKEW_COLS = np.array([1, 2, 0, 2, 0, 1])
+_SKEW_SRC = np.array([2, 1, 2, 0, 1, 0])  # [r]× (row, col) holds ± r[src]
+_SKEW_SIGN = np.array([-1.0, 1.0, 1.0, -1.0, -1.0, 1.0])
+
+
+def _skew(r: np.ndarray) -> np.ndarray:
+    """Cross-product matrices (n, 3, 3) of vectors r (n, 3): [r]× a = r × a."""
+    out = np.zeros((r.shape[0], 3, 3))
+    out[:, _SKEW_ROWS, _SKEW_COLS] = r[:, _SKEW_SRC] * _SKEW_SIGN
+    return out
