@@ -114,10 +114,10 @@ class WholeBodyController:
         self.control_dt = control_dt
         self.q_lo = hum.JOINT_RANGE[:, 0] + LIMIT_MARGIN
         self.q_hi = hum.JOINT_RANGE[:, 1] - LIMIT_MARGIN
-        self._jp = np.zeros((3, hum.NV))
-        self._jr = np.zeros((3, hum.NV))
-        self._jpd = np.zeros((3, hum.NV))
-        self._jrd = np.zeros((3, hum.NV))
+        self._jd = np.zeros((6, hum.NV))
+        # each foot box's bottom corners in its own frame
+        self._bottom = {g: _BOTTOM * model.geom_size[g]
+                        for side in self._foot_geoms for g, _ in side}
         self._omega0 = math.sqrt(9.81 / max(0.5, 0.55 * float(model.stat.extent)))
         # the last solve's contact points (world) and forces on them, N
         self.last_forces = np.zeros((0, 3))
@@ -133,17 +133,18 @@ class WholeBodyController:
                    ) -> tuple[np.ndarray, np.ndarray]:
         """(J (6, nv) rows [linear; angular] at a world point on body, J̇ q̇ (6,))."""
         m, d = self.m, self.d
-        mujoco.mj_jac(m, d, self._jp, self._jr, point, body)
-        J = np.vstack([self._jp, self._jr])
+        J = np.empty((6, hum.NV))
+        mujoco.mj_jac(m, d, J[:3], J[3:], point, body)
         if not dot:
             return J, np.zeros(6)
-        mujoco.mj_jacDot(m, d, self._jpd, self._jrd, point, body)
-        return J, np.concatenate([self._jpd @ d.qvel, self._jrd @ d.qvel])
+        Jd = self._jd
+        mujoco.mj_jacDot(m, d, Jd[:3], Jd[3:], point, body)
+        return J, Jd @ d.qvel
 
     def _box_bottom(self, geom: int) -> np.ndarray:
         """World positions (4, 3) of a box geom's bottom corners (x−y−, x−y+, x+y−, x+y+)."""
         R = self.d.geom_xmat[geom].reshape(3, 3)
-        return self.d.geom_xpos[geom] + (_BOTTOM * self.m.geom_size[geom]) @ R.T
+        return self.d.geom_xpos[geom] + self._bottom[geom] @ R.T
 
     def _sole_down(self, side: int, contacts: np.ndarray) -> bool:
         """A touching foot is down on its whole sole: tilted less than 8° and both boxes'
@@ -160,11 +161,15 @@ class WholeBodyController:
         towards its centre, so the planned centre of pressure keeps a margin from the edges
         (the real contacts are soft; a centre of pressure planned on an edge tips the foot)."""
         (rear, body), (fore, _) = self._foot_geoms[side]
-        pts = np.vstack([self._box_bottom(rear)[:2], self._box_bottom(fore)[2:]])
-        centre = pts.mean(axis=0)
-        pts = centre + (1.0 - SOLE_INSET) * (pts - centre)
-        pts[:, 2] = min(0.0, float(pts[:, 2].min()))
-        return np.column_stack([np.full(4, float(body)), pts])
+        pts = np.empty((4, 4))
+        pts[:, 0] = body
+        xyz = pts[:, 1:]
+        xyz[:2] = self._box_bottom(rear)[:2]
+        xyz[2:] = self._box_bottom(fore)[2:]
+        centre = xyz.sum(axis=0) / 4.0
+        xyz[:] = centre + (1.0 - SOLE_INSET) * (xyz - centre)
+        xyz[:, 2] = min(0.0, float(xyz[:, 2].min()))
+        return pts
 
     @staticmethod
     def _rot_error(target_quat: np.ndarray, quat: np.ndarray, mat: np.ndarray) -> np.ndarray:
@@ -362,18 +367,20 @@ class WholeBodyController:
             rows = []
             for geom, body in self._foot_geoms[side]:
                 hit = (geoms == geom).any(axis=1)
-                rows.extend((body, *p) for p in pos[hit])
-            touching.append(rows)
-        planned = [bool(plan.stance[t, s]) and bool(touching[s]) for s in (0, 1)]
+                if hit.any():
+                    p = pos[hit]
+                    rows.append(np.column_stack([np.full(p.shape[0], float(body)), p]))
+            touching.append(np.vstack(rows) if rows else np.zeros((0, 4)))
+        planned = [bool(plan.stance[t, s]) and len(touching[s]) > 0 for s in (0, 1)]
         for s in (0, 1):  # a foot leaves the floor only once the other one carries the body
-            if not planned[s] and touching[s] and not planned[1 - s]:
+            if not planned[s] and len(touching[s]) and not planned[1 - s]:
                 planned[s] = True
         stance, swing, corners = [], [], []
         supported: set[int] = set()
         for side in (0, 1):
             if planned[side]:
                 stance.append(side)
-                pts = np.array(touching[side])
+                pts = touching[side]
                 if self._sole_down(side, pts):  # heel and toe box down
                     pts = self._inset_sole(side)
                     supported.add(side)
