@@ -193,7 +193,8 @@ class WholeBodyController:
             self.prepare(plan)
         stance, swing, corners = self._contact_sets(plan, t)
         self.footholds.update(plan, t, stance, self._com_plan[t])
-        sol = self.qp.solve(self._M, h, self.tasks(plan, t, residual, stance, swing, corners))
+        tasks = self.tasks(plan, t, residual, stance, swing, corners)
+        sol = self.qp.solve(self._M, h, tasks)
         self.stats.solve_s += time.perf_counter() - t0
         if sol is None:
             self.stats.fallbacks += 1
@@ -201,7 +202,7 @@ class WholeBodyController:
             self.last_corners = np.zeros((0, 3))
             return self.fallback(plan, t)
         self.last_forces = sol.phi.reshape(-1, 3) * self.f_scale
-        self.last_corners = np.vstack(corners)[:, 1:] if corners else np.zeros((0, 3))
+        self.last_corners = tasks.points[:, 1:]
         return np.clip(sol.tau_dof[self.dof - 6], -self.lim, self.lim)
 
     def tasks(self, plan: ContactPlan, t: int, residual: WbcResidual, stance: list[int],

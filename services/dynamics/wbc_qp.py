@@ -19,6 +19,7 @@ broken (a joint at its limit, a torque at its limit) the full QP is solved as it
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import daqp
@@ -100,8 +101,10 @@ class QpSolver:
         """Jc (3 nc, nv), rows of the support points' linear Jacobians times f_scale: one
         mj_jacBody per body, moved to each point by J_p = J_body − [p − x_body]× J_rot."""
         nc = points.shape[0]
-        bodies = points[:, 0].astype(int)
-        if nc and bodies.min() == bodies.max():  # the usual case: one body per support set
+        if nc == 0:
+            return np.zeros((0, self.nv))
+        bodies = points[:, 0]
+        if (bodies == bodies[0]).all():  # the usual case: one body per support set
             groups = [(int(bodies[0]), slice(None))]
         else:
             groups = [(int(b), bodies == b) for b in np.unique(bodies)]
@@ -118,14 +121,12 @@ class QpSolver:
         centroidal angular momentum's rate Σ (p − c) × f on its target, regularisation."""
         w = self.w
         nc = tasks.points.shape[0]
-        skew = _skew(tasks.points[:, 1:] - tasks.com)  # (nc, 3, 3): [p − c]×
-        skew = skew.transpose(1, 0, 2).reshape(3, 3 * nc)
-        skew *= w.f_scale
+        # √w_angmom f_scale [p − c]× of each point side by side (3, 3 nc)
+        skew = _skew(tasks.points[:, 1:] - tasks.com).transpose(1, 0, 2).reshape(3, 3 * nc)
+        skew *= math.sqrt(w.w_angmom) * w.f_scale
         Hf = skew.T @ skew
-        Hf *= w.w_angmom
         Hf += self._blocks(nc)[0]
-        ff = skew.T @ tasks.angmom_rate
-        ff *= -w.w_angmom
+        ff = skew.T @ (-math.sqrt(w.w_angmom) * tasks.angmom_rate)
         ff.reshape(nc, 3)[:] -= (w.w_com * w.f_scale / w.mass) * tasks.com_acc
         return Hf, ff
 
@@ -215,10 +216,8 @@ class QpSolver:
         YE, Yf = Y[:, :m], Y[:, m]
         nf = Jc.shape[0]
         R = np.zeros((m, 1 + nf))  # [e + E H_q⁻¹ fq, F]
-        R[:, 0] = E @ Yf
-        R[:, 0] += e
-        R[:6, 1:] = Jc[:, :6].T
-        R[:6, 1:] *= -1.0
+        np.add(E @ Yf, e, out=R[:, 0])
+        np.negative(Jc[:, :6].T, out=R[:6, 1:])
         _, G, info = lapack.dposv(E @ YE, R)  # S⁻¹ R
         if info:
             return None
@@ -271,14 +270,12 @@ class QpSolver:
         return QpSolution(q_acc, phi, Jc, M[6:] @ q_acc + h[6:] - Jc[:, 6:].T @ phi)
 
 
-_SKEW_ROWS = np.array([0, 0, 1, 1, 2, 2])
-_SKEW_COLS = np.array([1, 2, 0, 2, 0, 1])
-_SKEW_SRC = np.array([2, 1, 2, 0, 1, 0])  # [r]× (row, col) holds ± r[src]
-_SKEW_SIGN = np.array([-1.0, 1.0, 1.0, -1.0, -1.0, 1.0])
+# [r]× = Σ_i r_i [e_i]×: row i holds [e_i]× flattened
+_LEVI = np.array([[0, 0, 0, 0, 0, -1, 0, 1, 0],
+                  [0, 0, 1, 0, 0, 0, -1, 0, 0],
+                  [0, -1, 0, 1, 0, 0, 0, 0, 0]], dtype=float)
 
 
 def _skew(r: np.ndarray) -> np.ndarray:
     """Cross-product matrices (n, 3, 3) of vectors r (n, 3): [r]× a = r × a."""
-    out = np.zeros((r.shape[0], 3, 3))
-    out[:, _SKEW_ROWS, _SKEW_COLS] = r[:, _SKEW_SRC] * _SKEW_SIGN
-    return out
+    return (r @ _LEVI).reshape(-1, 3, 3)
