@@ -41,7 +41,6 @@ from services.body.skeleton import FOOT_JOINTS
 from services.dynamics.com_path import feasible_com
 from services.dynamics.contact_plan import ContactPlan
 from services.dynamics.footholds import Footholds
-from services.dynamics.wbc_qp import QpSolver, QpTasks, QpWeights
 from services.dynamics.wbc_config import (
     ACTION_DIM,
     ACTION_LAYOUT,
@@ -50,6 +49,7 @@ from services.dynamics.wbc_config import (
     WbcResidual,
     WbcStats,
 )
+from services.dynamics.wbc_qp import QpSolver, QpTasks, QpWeights
 
 __all__ = ["ACTION_DIM", "ACTION_LAYOUT", "WbcGains", "WbcResidual", "WbcStats",
            "WholeBodyController"]
