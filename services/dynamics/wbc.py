@@ -203,7 +203,7 @@ class WholeBodyController:
             return self.fallback(plan, t)
         self.last_forces = sol.phi.reshape(-1, 3) * self.f_scale
         self.last_corners = tasks.points[:, 1:]
-        return np.clip(sol.tau_dof[self.dof - 6], -self.lim, self.lim)
+        return np.minimum(np.maximum(sol.tau_dof[self.dof - 6], -self.lim), self.lim)
 
     def tasks(self, plan: ContactPlan, t: int, residual: WbcResidual, stance: list[int],
               swing: list[int], corners: list[np.ndarray]) -> QpTasks:
@@ -370,8 +370,11 @@ class WholeBodyController:
                 hit = (geoms == geom).any(axis=1)
                 if hit.any():
                     p = pos[hit]
-                    rows.append(np.column_stack([np.full(p.shape[0], float(body)), p]))
-            touching.append(np.vstack(rows) if rows else np.zeros((0, 4)))
+                    r = np.empty((p.shape[0], 4))
+                    r[:, 0] = body
+                    r[:, 1:] = p
+                    rows.append(r)
+            touching.append(np.concatenate(rows) if rows else np.zeros((0, 4)))
         planned = [bool(plan.stance[t, s]) and len(touching[s]) > 0 for s in (0, 1)]
         for s in (0, 1):  # a foot leaves the floor only once the other one carries the body
             if not planned[s] and len(touching[s]) and not planned[1 - s]:

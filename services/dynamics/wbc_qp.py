@@ -105,13 +105,15 @@ class QpSolver:
             return np.zeros((0, self.nv))
         bodies = points[:, 0]
         if (bodies == bodies[0]).all():  # the usual case: one body per support set
-            groups = [(int(bodies[0]), slice(None))]
-        else:
-            groups = [(int(b), bodies == b) for b in np.unique(bodies)]
-        Jc = np.empty((nc, 3, self.nv))
-        for b, k in groups:
+            b = int(bodies[0])
             mujoco.mj_jacBody(self.m, self.d, self._jl, self._jr, b)
-            Jc[k] = self._jl - _skew(points[k, 1:] - self.d.xpos[b]) @ self._jr
+            Jc = self._jl - _skew(points[:, 1:] - self.d.xpos[b]) @ self._jr
+        else:
+            Jc = np.empty((nc, 3, self.nv))
+            for b in np.unique(bodies):
+                k = bodies == b
+                mujoco.mj_jacBody(self.m, self.d, self._jl, self._jr, int(b))
+                Jc[k] = self._jl - _skew(points[k, 1:] - self.d.xpos[int(b)]) @ self._jr
         Jc = Jc.reshape(3 * nc, self.nv)
         Jc *= self.w.f_scale
         return Jc
@@ -164,8 +166,8 @@ class QpSolver:
         sol = self._reduced(M, h, tasks, Jc, Hf, ff)
         if sol is not None:
             tau = sol.tau_dof
-            if (np.all(sol.q_acc >= tasks.lo_q) and np.all(sol.q_acc <= tasks.hi_q)
-                    and np.all(np.abs(tau) <= self.lim_dof)):
+            if ((sol.q_acc >= tasks.lo_q).all() and (sol.q_acc <= tasks.hi_q).all()
+                    and (np.abs(tau) <= self.lim_dof).all()):
                 return sol
         self.full_solves += 1
         return self._full(M, h, tasks, Jc, Hf, ff)
@@ -174,7 +176,7 @@ class QpSolver:
         """The weighted rows stacked: L (k, nv), their weights (k,), targets (k,)."""
         if not tasks.rows:
             return np.zeros((0, self.nv)), np.zeros(0), np.zeros(0)
-        L = np.vstack([J for _, J, _ in tasks.rows])
+        L = np.concatenate([J for _, J, _ in tasks.rows])
         wv = np.concatenate([np.full(len(a), w) for w, _, a in tasks.rows])
         a = np.concatenate([a for _, _, a in tasks.rows])
         return L, wv, a
@@ -183,7 +185,7 @@ class QpSolver:
                     ) -> tuple[np.ndarray, np.ndarray]:
         """E (m, nv), e (m,): the floating base's rows first (their φ part is −Jcᵀ[:6]),
         then the stance feet's."""
-        E = np.vstack([M[:6], *(J for J, _ in tasks.eq)])
+        E = np.concatenate([M[:6], *(J for J, _ in tasks.eq)])
         e = np.concatenate([-h[:6], *(b for _, b in tasks.eq)])
         return E, e
 
@@ -229,7 +231,7 @@ class QpSolver:
             Hr += Hf
             _, rows, lo, hi, sense = self._blocks(nf // 3)
             phi, _, flag, _ = daqp.solve(Hr, ff - Fb.T @ G[:6, 0], rows, hi, lo, sense)
-            if flag < 1 or not np.all(np.isfinite(phi)):
+            if flag < 1 or not np.isfinite(phi).all():
                 return None
             lam = G[:, 0] - G[:, 1:] @ phi
         else:
