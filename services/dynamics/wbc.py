@@ -115,9 +115,9 @@ class WholeBodyController:
         self.q_lo = hum.JOINT_RANGE[:, 0] + LIMIT_MARGIN
         self.q_hi = hum.JOINT_RANGE[:, 1] - LIMIT_MARGIN
         self._jd = np.zeros((6, hum.NV))
-        # each foot box's bottom corners in its own frame
-        self._bottom = {g: _BOTTOM * model.geom_size[g]
-                        for side in self._foot_geoms for g, _ in side}
+        # per side the (rear-foot, toe) boxes and their bottom corners in their own frames
+        self._side_geoms = [np.array([g for g, _ in side]) for side in self._foot_geoms]
+        self._side_bottom = [_BOTTOM * model.geom_size[g][:, None, :] for g in self._side_geoms]
         self._omega0 = math.sqrt(9.81 / max(0.5, 0.55 * float(model.stat.extent)))
         # the last solve's contact points (world) and forces on them, N
         self.last_forces = np.zeros((0, 3))
@@ -141,31 +141,32 @@ class WholeBodyController:
         mujoco.mj_jacDot(m, d, Jd[:3], Jd[3:], point, body)
         return J, Jd @ d.qvel
 
-    def _box_bottom(self, geom: int) -> np.ndarray:
-        """World positions (4, 3) of a box geom's bottom corners (x−y−, x−y+, x+y−, x+y+)."""
-        R = self.d.geom_xmat[geom].reshape(3, 3)
-        return self.d.geom_xpos[geom] + self._bottom[geom] @ R.T
+    def _box_bottoms(self, side: int) -> np.ndarray:
+        """World positions (2, 4, 3) of the bottom corners (x−y−, x−y+, x+y−, x+y+) of a
+        foot's rear-foot and toe box."""
+        g = self._side_geoms[side]
+        R = self.d.geom_xmat[g].reshape(2, 3, 3)
+        return self.d.geom_xpos[g][:, None, :] + self._side_bottom[side] @ R.transpose(0, 2, 1)
 
-    def _sole_down(self, side: int, contacts: np.ndarray) -> bool:
+    def _sole_down(self, side: int, contacts: np.ndarray, bottoms: np.ndarray) -> bool:
         """A touching foot is down on its whole sole: tilted less than 8° and both boxes'
-        lowest bottom corners within SOLE_GAP_M of the floor at its contacts."""
+        lowest bottom corners (`bottoms`, `_box_bottoms`) within SOLE_GAP_M of the floor at
+        its contacts."""
         if float(self.d.xmat[self.feet[side]].reshape(3, 3)[2, 2]) <= FLAT_COS:
             return False
         floor = float(contacts[:, 3].min())
-        return all(float(self._box_bottom(g)[:, 2].min()) < floor + SOLE_GAP_M
-                   for g, _ in self._foot_geoms[side])
+        return bool((bottoms[:, :, 2].min(axis=1) < floor + SOLE_GAP_M).all())
 
-    def _inset_sole(self, side: int) -> np.ndarray:
+    def _inset_sole(self, side: int, bottoms: np.ndarray) -> np.ndarray:
         """Rows (body, x, y, z) of a flat stance foot's support points: the sole rectangle's
         corners (heel of the rear-foot box, tip of the toe box) moved SOLE_INSET of the way
         towards its centre, so the planned centre of pressure keeps a margin from the edges
         (the real contacts are soft; a centre of pressure planned on an edge tips the foot)."""
-        (rear, body), (fore, _) = self._foot_geoms[side]
         pts = np.empty((4, 4))
-        pts[:, 0] = body
+        pts[:, 0] = self._foot_geoms[side][0][1]
         xyz = pts[:, 1:]
-        xyz[:2] = self._box_bottom(rear)[:2]
-        xyz[2:] = self._box_bottom(fore)[2:]
+        xyz[:2] = bottoms[0, :2]
+        xyz[2:] = bottoms[1, 2:]
         centre = xyz.sum(axis=0) / 4.0
         xyz[:] = centre + (1.0 - SOLE_INSET) * (xyz - centre)
         xyz[:, 2] = min(0.0, float(xyz[:, 2].min()))
@@ -248,7 +249,7 @@ class WholeBodyController:
         qv = d.qvel
         for side, pts in zip(stance, corners, strict=True):
             body = self.feet[side]
-            J, bias = self._point_jac(body, pts[:, 1:].mean(axis=0), dot=True)
+            J, bias = self._point_jac(body, pts[:, 1:].sum(axis=0) / pts.shape[0], dot=True)
             v = J @ qv
             if side in self._supported:  # flat on the floor: held still, and back to where it
                 a = np.zeros(6)  # settled horizontally if the soft friction let it creep
@@ -385,8 +386,9 @@ class WholeBodyController:
             if planned[side]:
                 stance.append(side)
                 pts = touching[side]
-                if self._sole_down(side, pts):  # heel and toe box down
-                    pts = self._inset_sole(side)
+                bottoms = self._box_bottoms(side)
+                if self._sole_down(side, pts, bottoms):  # heel and toe box down
+                    pts = self._inset_sole(side, bottoms)
                     supported.add(side)
                     if side not in self._supported:  # settled flat: pinned here
                         self._pins[side] = d.xpos[self.feet[side], :2]
