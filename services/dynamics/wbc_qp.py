@@ -71,12 +71,10 @@ class QpWeights:
 
 @dataclass
 class QpSolution:
-    """The minimiser (q̈, φ), the contact Jacobian (3 nc, nv) in units of φ, and the joint
-    torques (nv − 6,) in DoF order (unclipped)."""
+    """The minimiser (q̈, φ) and the joint torques (nv − 6,) in DoF order (unclipped)."""
 
     q_acc: np.ndarray
     phi: np.ndarray
-    Jc: np.ndarray
     tau_dof: np.ndarray
 
 
@@ -241,7 +239,7 @@ class QpSolver:
         tau = M[6:] @ q_acc
         tau += h[6:]
         tau -= Jc[:, 6:].T @ phi
-        return QpSolution(q_acc, phi, Jc, tau)
+        return QpSolution(q_acc, phi, tau)
 
     def _full(self, M: np.ndarray, h: np.ndarray, tasks: QpTasks, Jc: np.ndarray,
               Hf: np.ndarray, ff: np.ndarray) -> QpSolution | None:
@@ -269,7 +267,7 @@ class QpSolver:
         if flag < 1 or not np.all(np.isfinite(x)):
             return None
         q_acc, phi = x[:nv], x[nv:]
-        return QpSolution(q_acc, phi, Jc, M[6:] @ q_acc + h[6:] - Jc[:, 6:].T @ phi)
+        return QpSolution(q_acc, phi, M[6:] @ q_acc + h[6:] - Jc[:, 6:].T @ phi)
 
 
 # [r]× = Σ_i r_i [e_i]×: row i holds [e_i]× flattened
