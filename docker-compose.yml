@@ -1,6 +1,7 @@
 # Production on one host: PostgreSQL, Redis, an S3-compatible store (MinIO), the API, workers,
 # the watchdog schedule (beat) and nginx. Start: docker compose up -d --build
-# More workers: docker compose up -d --scale worker=4 (preview videos: --scale render-worker=N)
+# More workers: GRIP_TENANT_MAX_IN_FLIGHT=4 docker compose up -d --scale worker=4 (the quota
+# follows the worker count; preview videos: --scale render-worker=N)
 # A first API key: docker compose run --rm api grip admin create-key --email you@clinic
 name: grip
 
@@ -18,6 +19,9 @@ x-grip: &grip
     AWS_ACCESS_KEY_ID: ${MINIO_ROOT_USER:-grip}
     AWS_SECRET_ACCESS_KEY: ${MINIO_ROOT_PASSWORD:-grip-secret}
     AWS_DEFAULT_REGION: us-east-1
+    # a clinic's runs in the broker or running at once (the rest wait their turn in the
+    # outbox): the number of worker processes, so another clinic waits at most one run
+    GRIP_TENANT_MAX_IN_FLIGHT: ${GRIP_TENANT_MAX_IN_FLIGHT:-1}
   volumes:
     - grip-var:/var/lib/grip
 

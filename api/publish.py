@@ -59,7 +59,7 @@ class Publisher:
     @staticmethod
     def _admitted(run: Run) -> bool:
         """The organization's quota of runs in flight (GRIP_TENANT_MAX_IN_FLIGHT) has room."""
-        quota = get_settings().resolved_tenant_max_in_flight()
+        quota = get_settings().tenant_max_in_flight
         if quota <= 0:
             return True
         with reading() as db:

@@ -87,9 +87,11 @@ class Settings(BaseSettings):
     ready_stale_s: float = 1.5  # a probe without an answer this long reads as down
     ready_requires_worker: bool = True  # /readyz also needs a live worker (heartbeat)
     worker_timeout_s: float = 15.0  # a worker heartbeat older than this: the worker is gone
-    tenant_max_in_flight: int | None = None  # an organization's runs in the broker or
-    # running at once, the rest wait in the outbox (fair turns between clinics); None: 1
-    # embedded (one worker), no limit with GRIP_BROKER_URL; 0: no limit
+    # an organization's runs in the broker or running at once; the rest wait in the outbox
+    # (turns between clinics). Set it to the worker processes the deployment always runs
+    # (replicas × --concurrency): then another clinic's run waits at most one run behind a
+    # backlog, while one clinic alone still keeps every worker busy. 0: no limit
+    tenant_max_in_flight: int = Field(1, ge=0)
     fault_point: str = ""  # fault injection for tests: "after_commit" kills the API process
     # (SIGKILL) between committing a new run and publishing its task
 
@@ -104,11 +106,6 @@ class Settings(BaseSettings):
 
     def resolved_api_url(self) -> str:
         return (self.api_url or f"http://127.0.0.1:{self.port}").rstrip("/")
-
-    def resolved_tenant_max_in_flight(self) -> int:
-        if self.tenant_max_in_flight is not None:
-            return self.tenant_max_in_flight
-        return 1 if self.embedded_broker else 0
 
     @property
     def embedded_broker(self) -> bool:

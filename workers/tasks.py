@@ -94,7 +94,7 @@ def _with_retries(task: Any, run_id: int, run: Callable[[int], Report]) -> str:
 
 def _admit_next(run_id: int) -> None:
     """The run ended: publish its organization's next waiting runs its quota admits."""
-    quota = get_settings().resolved_tenant_max_in_flight()
+    quota = get_settings().tenant_max_in_flight
     if quota <= 0:
         return
     try:
@@ -170,7 +170,7 @@ def watchdog() -> dict[str, list[int]]:
     requeued = _publish(requeue)
     with transaction() as db:
         due = outbox.due(db, grace_s=s.publish_grace_s, republish_after_s=s.republish_after_s,
-                         quota=s.resolved_tenant_max_in_flight())
+                         quota=s.tenant_max_in_flight)
         stalled = outbox.stalled_hand_offs(db, (RENDER_STAGE,), grace_s=s.publish_grace_s,
                                            republish_after_s=s.republish_after_s)
     hand_offs = [outbox.HandOff(r, stage, budgets[r]) for r, stage in swept.handed_off]

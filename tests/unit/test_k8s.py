@@ -154,6 +154,18 @@ def test_workers_scale_on_their_redis_queues(docs: list[dict[str, Any]]) -> None
         assert "--no-beat" in command  # the schedule runs once, in grip-beat
 
 
+def test_a_clinics_quota_is_the_workers_always_up(docs: list[dict[str, Any]]) -> None:
+    """GRIP_TENANT_MAX_IN_FLIGHT = the run worker processes that are always up (at least one),
+    so another clinic's run waits at most one run behind a backlog, and one clinic alone
+    still keeps them all busy."""
+    settings = of_kind(docs, "ConfigMap")[0]["data"]
+    workers = named(docs, "ScaledObject", "grip-worker")["spec"]["minReplicaCount"]
+    command = named(docs, "Deployment", "grip-worker")["spec"]["template"]["spec"][
+        "containers"][0]["command"]
+    concurrency = int(command[command.index("--concurrency") + 1])
+    assert int(settings["GRIP_TENANT_MAX_IN_FLIGHT"]) == max(1, workers) * concurrency
+
+
 def secret_example_keys() -> set[str]:
     lines = (K8S / "secrets.env.example").read_text().splitlines()
     return {ln.split("=", 1)[0] for ln in lines if ln.strip() and not ln.startswith("#")}

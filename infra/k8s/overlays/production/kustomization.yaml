@@ -14,6 +14,14 @@ images:
     newName: registry.internal/grip/grip-platform
     newTag: 0.1.0
 
+# a clinic's runs in the broker or running at once: the workers that are always up
+# (grip-worker's minReplicaCount, scaling.yaml), so another clinic's run waits at most one run
+configMapGenerator:
+  - name: grip-config
+    behavior: merge
+    literals:
+      - GRIP_TENANT_MAX_IN_FLIGHT=2
+
 patches:
   - path: external-services.yaml
   - path: scaling.yaml
