@@ -6,7 +6,6 @@ from __future__ import annotations
 
 import os
 import subprocess
-import sys
 import tempfile
 import threading
 import time
@@ -22,6 +21,7 @@ import typer
 import urllib3
 
 from services.cli.client import GripClient
+from services.cli.local_stack import CLI, clean_env, free_port
 
 READY_TIMEOUT_S = 120.0
 TARGET_UPLOAD_S = 10.0
@@ -36,23 +36,16 @@ def private_stack(var_dir: Path | None = None, with_worker: bool = True,
     """An embedded stack in `var_dir` (default: a temporary directory): `grip serve`, with
     its worker unless told otherwise; yields (URL, API key). Without `key` the first key
     the server prints is used (a fresh directory)."""
-    import socket
-
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        port = s.getsockname()[1]
+    port = free_port()
     with tempfile.TemporaryDirectory(prefix="grip-bench-") as tmp:
         var = var_dir or Path(tmp) / "var"
-        env = {k: v for k, v in os.environ.items()
-               if not k.startswith("GRIP_") or k == "GRIP_WEIGHTS_DIR"}
-        env.update({"GRIP_VAR_DIR": str(var), "GRIP_PORT": str(port),
-                    "PYTHONUNBUFFERED": "1"})
+        env = clean_env(GRIP_VAR_DIR=str(var), GRIP_PORT=str(port), PYTHONUNBUFFERED="1")
         if not with_worker:
             env["GRIP_READY_REQUIRES_WORKER"] = "false"
         log = open(Path(tmp) / "serve.log", "w+b")  # noqa: SIM115 (closed below)
-        proc = subprocess.Popen([sys.executable, "-m", "services.cli.platform", "serve",
-                                 *(["--with-worker"] if with_worker else [])], env=env,
-                                stdout=log, stderr=subprocess.STDOUT, start_new_session=True)
+        proc = subprocess.Popen([*CLI, "serve", *(["--with-worker"] if with_worker else [])],
+                                env=env, stdout=log, stderr=subprocess.STDOUT,
+                                start_new_session=True)
         url = f"http://127.0.0.1:{port}"
         try:
             key = _wait_for_key(Path(tmp) / "serve.log", url, proc, key)

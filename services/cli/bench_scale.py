@@ -11,101 +11,16 @@ from __future__ import annotations
 
 import contextlib
 import os
-import signal
-import socket
 import subprocess
-import sys
 import time
 import uuid
-from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from services.cli import local_stack as ls
+
 READY_TIMEOUT_S = 120.0
 POLL_S = 0.25
-CLI = [sys.executable, "-m", "services.cli.platform"]
-
-
-@dataclass
-class BenchStack:
-    """One stack of the benchmark: its environment and processes."""
-
-    base: Path
-    admin_url: str
-    broker_url: str
-    tag: str = field(default_factory=lambda: uuid.uuid4().hex[:10])
-    procs: list[subprocess.Popen[bytes]] = field(default_factory=list)
-
-    @property
-    def schema(self) -> str:
-        return f"grip_bench_{self.tag}"
-
-    @property
-    def db_url(self) -> str:
-        sep = "&" if "?" in self.admin_url else "?"
-        return f"{self.admin_url}{sep}options=-csearch_path%3D{self.schema}"
-
-    def env(self, port: int) -> dict[str, str]:
-        env = {k: v for k, v in os.environ.items()
-               if not k.startswith("GRIP_") or k == "GRIP_WEIGHTS_DIR"}
-        env.update({"GRIP_VAR_DIR": str(self.base / "var"), "GRIP_PORT": str(port),
-                    "GRIP_DATABASE_URL": self.db_url, "GRIP_BROKER_URL": self.broker_url,
-                    "GRIP_BLOB_URL": (self.base / "blobs").as_uri(),
-                    "GRIP_QUEUE": f"grip-bench-{self.tag}.runs",
-                    "GRIP_RENDER_QUEUE": f"grip-bench-{self.tag}.render",
-                    "GRIP_MAINTENANCE_QUEUE": f"grip-bench-{self.tag}.maintenance",
-                    "PYTHONUNBUFFERED": "1"})
-        return env
-
-    def spawn(self, env: dict[str, str], name: str, *args: str) -> None:
-        with open(self.base / f"{name}-{len(self.procs)}.log", "wb") as log:
-            self.procs.append(subprocess.Popen([*CLI, *args], env=env, stdout=log,
-                                               stderr=subprocess.STDOUT,
-                                               start_new_session=True))
-
-    def stop(self) -> None:
-        for p in self.procs:
-            with contextlib.suppress(ProcessLookupError, PermissionError):
-                os.killpg(p.pid, signal.SIGTERM)
-        for p in self.procs:
-            try:
-                p.wait(timeout=30)
-            except subprocess.TimeoutExpired:
-                with contextlib.suppress(ProcessLookupError, PermissionError):
-                    os.killpg(p.pid, signal.SIGKILL)
-                p.wait()
-
-    def logs(self, chars: int = 3000) -> str:
-        return "\n".join(f"--- {p.name}\n{p.read_text(errors='replace')[-chars:]}"
-                         for p in sorted(self.base.glob("*.log")))
-
-
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
-
-
-def _sql(url: str, statement: str) -> None:
-    import psycopg
-
-    with psycopg.connect(url.replace("postgresql+psycopg://", "postgresql://"),
-                         autocommit=True) as conn:
-        conn.execute(statement)
-
-
-def _wait_ready(url: str, stack: BenchStack) -> None:
-    import httpx
-
-    deadline = time.monotonic() + READY_TIMEOUT_S
-    while time.monotonic() < deadline:
-        with contextlib.suppress(httpx.TransportError):
-            if httpx.get(url + "/readyz", timeout=2).status_code == 200:
-                return
-        if any(p.poll() is not None for p in stack.procs):
-            raise RuntimeError("a stack process exited:\n" + stack.logs())
-        time.sleep(0.2)
-    raise RuntimeError("the API did not become ready:\n" + stack.logs())
 
 
 def _run_states(db_url: str, ids: list[int]) -> dict[int, tuple[str, str | None, int, str]]:
@@ -126,21 +41,28 @@ def measure(workers: int, sessions: list[Path], base: Path, admin_url: str, brok
     """Throughput of `workers` worker processes on `sessions`, on a stack of its own."""
     from services.cli.client import GripClient
 
-    stack = BenchStack(base.resolve(), admin_url, broker_url)
+    base = base.resolve()
     base.mkdir(parents=True, exist_ok=True)
-    _sql(admin_url, f'CREATE SCHEMA "{stack.schema}"')
-    port = _free_port()
-    env = stack.env(port)
+    tag = uuid.uuid4().hex[:10]
+    schema, queues = f"grip_bench_{tag}", ls.queue_settings(f"grip-bench-{tag}")
+    db_url = ls.create_schema(admin_url, schema)
+    port = ls.free_port()
+    env = ls.clean_env(GRIP_VAR_DIR=str(base / "var"), GRIP_PORT=str(port),
+                       GRIP_DATABASE_URL=db_url, GRIP_BROKER_URL=broker_url,
+                       GRIP_BLOB_URL=(base / "blobs").as_uri(), PYTHONUNBUFFERED="1",
+                       # one clinic may keep every worker busy
+                       GRIP_TENANT_MAX_IN_FLIGHT=str(workers), **queues)
+    stack = ls.Processes(base, env)
     url = f"http://127.0.0.1:{port}"
     try:
-        key = subprocess.run([*CLI, "admin", "create-key", "--email", "bench@clinic.test",
-                              "--org", f"bench-{stack.tag}"], env=env, capture_output=True,
-                             text=True, check=True, timeout=120).stdout.strip().splitlines()[-1]
-        stack.spawn(env, "serve", "serve", "--port", str(port))
+        key = subprocess.run([*ls.CLI, "admin", "create-key", "--email", "bench@clinic.test",
+                              "--org", f"bench-{tag}"], env=env, capture_output=True, text=True,
+                             check=True, timeout=120).stdout.strip().splitlines()[-1]
+        stack.spawn("serve", "serve", "--port", str(port))
         for _ in range(workers):
-            stack.spawn(env, "worker", "worker", "--concurrency", "1", "--no-beat",
+            stack.spawn("worker", "worker", "--concurrency", "1", "--no-beat",
                         "--queues", "runs", "--loglevel", "warning")
-        _wait_ready(url, stack)
+        stack.wait_ready(url, READY_TIMEOUT_S)
         time.sleep(5.0)  # the workers load their models before the clock starts
         with GripClient(url, key) as client:
             t0 = time.perf_counter()
@@ -152,18 +74,21 @@ def measure(workers: int, sessions: list[Path], base: Path, admin_url: str, brok
         while len(done) < len(ids):
             if time.perf_counter() - t0 > timeout_s:
                 raise RuntimeError(f"{len(ids) - len(done)} of {len(ids)} runs not processed "
-                                   f"within {timeout_s:.0f} s:\n" + stack.logs())
-            for rid, (status, stage, _, host) in _run_states(stack.db_url, ids).items():
+                                   f"within {timeout_s:.0f} s:\n" + stack.log_tail(3000))
+            for rid, (status, stage, _, host) in _run_states(db_url, ids).items():
                 if host:
                     held_by.setdefault(rid, host)
                 if rid not in done and (stage == "render"
                                         or status not in ("queued", "running")):
                     done[rid] = time.perf_counter() - t0
             time.sleep(POLL_S)
-        states = _run_states(stack.db_url, ids)
+        states = _run_states(db_url, ids)
     finally:
         stack.stop()
-        _cleanup(stack)
+        with contextlib.suppress(Exception):
+            ls.drop_schema(admin_url, schema)
+        with contextlib.suppress(Exception):
+            ls.drop_queues(broker_url, list(queues.values()))
     makespan = max(done.values())
     return {"workers": workers, "sessions": len(ids), "upload_s": round(uploaded, 2),
             "makespan_s": round(makespan, 2),
@@ -173,19 +98,6 @@ def measure(workers: int, sessions: list[Path], base: Path, admin_url: str, brok
             "claimed_more_than_once": sum(s[2] != 1 for s in states.values()),
             "worker_processes_used": len(set(held_by.values())),
             "load_average_after": round(os.getloadavg()[0], 2)}
-
-
-def _cleanup(stack: BenchStack) -> None:
-    """Drop the stack's schema and queues."""
-    import redis
-
-    with contextlib.suppress(Exception):
-        _sql(stack.admin_url, f'DROP SCHEMA IF EXISTS "{stack.schema}" CASCADE')
-    with contextlib.suppress(Exception):
-        r = redis.Redis.from_url(stack.broker_url)
-        queues = [f"grip-bench-{stack.tag}.{q}" for q in ("runs", "render", "maintenance")]
-        r.delete(*queues, *(f"_kombu.{kind}.{q}" for q in queues
-                            for kind in ("binding", "binding_permanent")))
 
 
 def bench(workers: list[int], sessions: int, work: Path, admin_url: str, broker_url: str,

@@ -7,12 +7,10 @@ the time to recover of each trial."""
 
 from __future__ import annotations
 
-import json
 import os
 import random
 import signal
 import subprocess
-import sys
 import tempfile
 import time
 from dataclasses import dataclass
@@ -24,6 +22,7 @@ import typer
 
 from services.cli.bench_api import _wait_for_key
 from services.cli.client import TERMINAL, GripClient
+from services.cli.local_stack import CLI, children, clean_env, cmdline, free_port, fresh_copy
 
 TARGETS = ("pool", "worker", "api")
 STAGES = ("queued", "kinematics", "dynamics", "render")
@@ -46,25 +45,17 @@ class ChaosStack:
     """An embedded stack in `base`, whose API process this bench may kill and restart."""
 
     def __init__(self, base: Path) -> None:
-        import socket
-
-        with socket.socket() as s:
-            s.bind(("127.0.0.1", 0))
-            self.port = s.getsockname()[1]
+        self.port = free_port()
         self.base, self.url = base, f"http://127.0.0.1:{self.port}"
-        self.env = {k: v for k, v in os.environ.items()
-                    if not k.startswith("GRIP_") or k == "GRIP_WEIGHTS_DIR"}
-        self.env.update(FAST)
-        self.env.update({"GRIP_VAR_DIR": str(base / "var"), "GRIP_PORT": str(self.port),
-                         "PYTHONUNBUFFERED": "1"})
+        self.env = clean_env(**FAST, GRIP_VAR_DIR=str(base / "var"),
+                             GRIP_PORT=str(self.port), PYTHONUNBUFFERED="1")
         self.proc: subprocess.Popen[bytes] | None = None
         self.key = ""
 
     def start(self) -> None:
         log = self.base / "serve.log"
         with open(log, "ab") as out:
-            self.proc = subprocess.Popen([sys.executable, "-m", "services.cli.platform",
-                                          "serve", "--with-worker"], env=self.env,
+            self.proc = subprocess.Popen([*CLI, "serve", "--with-worker"], env=self.env,
                                          stdout=out, stderr=subprocess.STDOUT,
                                          start_new_session=True)
         key = _wait_for_key(log, self.url, self.proc)
@@ -87,27 +78,8 @@ class ChaosStack:
 
     def worker_parent(self) -> int | None:
         assert self.proc is not None
-        for p in Path("/proc").iterdir():
-            if not p.name.isdigit():
-                continue
-            try:
-                ppid = int((p / "stat").read_text().rsplit(")", 1)[1].split()[1])
-                cmd = (p / "cmdline").read_bytes()
-            except OSError:
-                continue
-            if ppid == self.proc.pid and b"services.cli.platform\0worker" in cmd:
-                return int(p.name)
-        return None
-
-
-def _fresh(src: Path, dest: Path, tag: str) -> Path:
-    with np.load(src, allow_pickle=False) as z:
-        arrays = {k: z[k] for k in z.files}
-    meta = json.loads(str(arrays["meta"]))
-    meta["notes"] = tag
-    arrays["meta"] = np.array(json.dumps(meta))
-    np.savez_compressed(dest, **arrays)
-    return dest
+        return next((p for p in children(self.proc.pid)
+                     if "services.cli.platform worker" in cmdline(p)), None)
 
 
 def _at(run: dict) -> str | None:
@@ -141,7 +113,7 @@ def _kill(stack: ChaosStack, target: str, run_id: int) -> bool:
 def trial(stack: ChaosStack, session: Path, rng: random.Random, n: int) -> Trial:
     target, stage = rng.choice(TARGETS), rng.choice(STAGES)
     with GripClient(stack.url, stack.key, timeout=30) as c:
-        code, up = c.upload(_fresh(session, stack.base / f"trial-{n}.npz", f"chaos {n}"))
+        code, up = c.upload(fresh_copy(session, stack.base / f"trial-{n}.npz", f"chaos {n}"))
         if code != 201:
             raise RuntimeError(f"upload: {code} {up}")
         run_id = up["run"]["id"]

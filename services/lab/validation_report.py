@@ -5,6 +5,7 @@ the import fidelity and the notes per recording."""
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from datetime import UTC, datetime
 from typing import Any
 
@@ -131,6 +132,49 @@ def _intro(rows: list[Row], model_version: str) -> list[str]:
     return lines
 
 
+def _table(rows: list[Row], cells: Callable[[dict[str, Any]], str], failed: int | None = None,
+           with_error: bool = False) -> list[str]:
+    """A table's lines, one per recording: its name and `cells(scores)`; for a recording that
+    failed, `failed` dashes (and its error, `with_error`), or no line (`failed` None)."""
+    lines = []
+    for r in rows:
+        if not r.error:
+            lines.append(f"| {r.recording.name} | {cells(r.scores)} |")
+        elif failed is not None:
+            dashes = ["—"] * failed + ([r.error] if with_error else [])
+            lines.append(f"| {r.recording.name} | " + " | ".join(dashes) + " |")
+    return lines
+
+
+def _event_cells(s: dict[str, Any]) -> str:
+    """Initial contact and toe-off timing errors, each with the events matched."""
+    return (f"{_fmt(s['ic_err_ms'], 0)} ({s['ic_matched']}) | "
+            f"{_fmt(s['to_err_ms'], 0)} ({s['to_matched']})")
+
+
+def _score_cells(s: dict[str, Any]) -> str:
+    return (f"{_fmt(s['duration_s'])} | "
+            f"{s['strides_lab']}/{s['strides_platform']} | {_fmt(s['pelvis_err_m'], 3)} | "
+            f"{_fmt(s['speed_err_pct'])} | {_fmt(s['cadence_err_pct'])} | "
+            f"{_fmt(s['stride_length_err_pct'])} | {_fmt(s['vgrf_rmse_pct_bw'])} | "
+            f"{_event_cells(s)} | {_fmt(s['hip_rmse_deg'])} / {_fmt(s['knee_rmse_deg'])} / "
+            f"{_fmt(s['ankle_rmse_deg'])} | {_fmt(s['hip_moment_rmse'], 2)} / "
+            f"{_fmt(s['knee_moment_rmse'], 2)} / {_fmt(s['ankle_moment_rmse'], 2)}")
+
+
+def _value_cells(s: dict[str, Any]) -> str:
+    return (f"{_fmt(s['lab_speed_mps'], 3)} / {_fmt(s['platform_speed_mps'], 3)} | "
+            f"{_fmt(s['lab_cadence_spm'])} / {_fmt(s['platform_cadence_spm'])} | "
+            f"{_fmt(s['lab_stride_length_m'], 3)} / {_fmt(s['platform_stride_length_m'], 3)}")
+
+
+def _gaitmap_cells(s: dict[str, Any]) -> str:
+    return (f"{_fmt(s['duration_s'])} | {_event_cells(s)} | "
+            f"{_fmt(s['foot_stride_length_err_pct'])} / "
+            f"{_fmt(s['imu_zupt_stride_length_err_pct'])} | "
+            f"{_fmt(s['foot_foot_path_rmse_m'], 3)} / {_fmt(s['imu_zupt_foot_path_rmse_m'], 3)}")
+
+
 def _lab_tables(lab: list[Row]) -> list[str]:
     """The gait-lab recordings: scores, lab and platform values, acceptance, spread over the
     starts and the import fidelity."""
@@ -140,44 +184,16 @@ def _lab_tables(lab: list[Row]) -> list[str]:
               "| cadence err % | stride err % | vGRF RMSE %BW | IC err ms | TO err ms "
               "| hip / knee / ankle RMSE deg | moments RMSE N·m/kg |",
               "|---|---|---|---|---|---|---|---|---|---|---|---|"]
-    for r in lab:
-        s = r.scores
-        if r.error:
-            lines.append(f"| {r.recording.name} | " + " | ".join(["—"] * 10)
-                         + f" | {r.error} |")
-            continue
-        lines.append(
-            f"| {r.recording.name} | {_fmt(s['duration_s'])} | "
-            f"{s['strides_lab']}/{s['strides_platform']} | {_fmt(s['pelvis_err_m'], 3)} | "
-            f"{_fmt(s['speed_err_pct'])} | {_fmt(s['cadence_err_pct'])} | "
-            f"{_fmt(s['stride_length_err_pct'])} | {_fmt(s['vgrf_rmse_pct_bw'])} | "
-            f"{_fmt(s['ic_err_ms'], 0)} ({s['ic_matched']}) | "
-            f"{_fmt(s['to_err_ms'], 0)} ({s['to_matched']}) | "
-            f"{_fmt(s['hip_rmse_deg'])} / {_fmt(s['knee_rmse_deg'])} / "
-            f"{_fmt(s['ankle_rmse_deg'])} | {_fmt(s['hip_moment_rmse'], 2)} / "
-            f"{_fmt(s['knee_moment_rmse'], 2)} / {_fmt(s['ankle_moment_rmse'], 2)} |")
+    lines += _table(lab, _score_cells, failed=10, with_error=True)
     lines += ["", "Lab and platform values:", "",
               "| recording | speed m/s lab / platform | cadence steps/min lab / platform "
               "| stride length m lab / platform |", "|---|---|---|---|"]
-    for r in lab:
-        s = r.scores
-        if r.error:
-            continue
-        lines.append(f"| {r.recording.name} | {_fmt(s['lab_speed_mps'], 3)} / "
-                     f"{_fmt(s['platform_speed_mps'], 3)} | "
-                     f"{_fmt(s['lab_cadence_spm'])} / {_fmt(s['platform_cadence_spm'])} | "
-                     f"{_fmt(s['lab_stride_length_m'], 3)} / "
-                     f"{_fmt(s['platform_stride_length_m'], 3)} |")
+    lines += _table(lab, _value_cells)
     lines += ["", "### Acceptance (issue 7)", "",
               "| recording | speed ≤5 % | cadence ≤5 % | stride ≤5 % | vGRF ≤12 %BW "
               "| IC ≤50 ms | TO ≤50 ms |", "|---|---|---|---|---|---|---|"]
-    for r in lab:
-        s = r.scores
-        if r.error:
-            lines.append(f"| {r.recording.name} | " + " | ".join(["—"] * 6) + " |")
-            continue
-        lines.append(f"| {r.recording.name} | " + " | ".join(
-            _check(s.get(k), v) for k, v in ACCEPTANCE.items()) + " |")
+    lines += _table(lab, lambda s: " | ".join(_check(s.get(k), v)
+                                              for k, v in ACCEPTANCE.items()), failed=6)
     lines += _spread(lab)
     lines += ["", "### Import fidelity (the floor under the scores)", "",
               "The marker-built SMPL segments against the lab model's own angles, and "
@@ -201,19 +217,7 @@ def _gaitmap_table(gm: list[Row]) -> list[str]:
               "| recording | s | IC err ms | TO err ms | stride length err % platform "
               "/ IMU-only | foot path RMSE m platform / IMU-only |",
               "|---|---|---|---|---|---|"]
-    for r in gm:
-        s = r.scores
-        if r.error:
-            lines.append(f"| {r.recording.name} | — | — | — | — | {r.error} |")
-            continue
-        lines.append(
-            f"| {r.recording.name} | {_fmt(s['duration_s'])} | "
-            f"{_fmt(s['ic_err_ms'], 0)} ({s['ic_matched']}) | "
-            f"{_fmt(s['to_err_ms'], 0)} ({s['to_matched']}) | "
-            f"{_fmt(s['foot_stride_length_err_pct'])} / "
-            f"{_fmt(s['imu_zupt_stride_length_err_pct'])} | "
-            f"{_fmt(s['foot_foot_path_rmse_m'], 3)} / "
-            f"{_fmt(s['imu_zupt_foot_path_rmse_m'], 3)} |")
+    lines += _table(gm, _gaitmap_cells, failed=4, with_error=True)
     return lines
 
 

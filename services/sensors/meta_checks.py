@@ -37,16 +37,8 @@ def check_meta(meta: dict | None, rep: Report) -> float | None:
     if not isinstance(meta, dict):
         rep.add("meta", f"must be a JSON object, got {type(meta).__name__}")
         return None
-    for key in meta:
-        if key not in META_KEYS:
-            rep.add(
-                f"meta.{key}",
-                "unknown metadata field"
-                + did_you_mean(str(key), META_KEYS)
-                + "; format v1 has "
-                + ", ".join(META_KEYS)
-                + " (free text goes in notes)",
-            )
+    _unknown_fields(meta, META_KEYS, "meta", "unknown metadata field", rep,
+                    f"; format v1 has {', '.join(META_KEYS)} (free text goes in notes)")
     _check_subject(meta.get("subject"), rep)
     rate = meta.get("sample_rate_hz")
     lo, hi = SAMPLE_RATE_RANGE_HZ
@@ -77,6 +69,15 @@ def check_meta(meta: dict | None, rep: Report) -> float | None:
     return float(rate) if rate is not None else None
 
 
+def _unknown_fields(obj: dict, known: tuple[str, ...], field: str, what: str, rep: Report,
+                    listing: str) -> None:
+    """Each key of `obj` that is not `known`, reported at `field`.<key> as `what`, a guess at
+    the key meant, and `listing` (what is known)."""
+    for key in obj:
+        if key not in known:
+            rep.add(f"{field}.{key}", what + did_you_mean(str(key), known) + listing)
+
+
 def _check_subject(subject: Any, rep: Report) -> None:
     if subject is None:
         rep.add("meta.subject", "missing: the subject's height_m (m) and mass_kg (kg) are required")
@@ -84,15 +85,8 @@ def _check_subject(subject: Any, rep: Report) -> None:
     if not isinstance(subject, dict):
         rep.add("meta.subject", "must be an object with height_m (m) and mass_kg (kg)")
         return
-    for key in subject:
-        if key not in SUBJECT_KEYS:
-            rep.add(
-                f"meta.subject.{key}",
-                "unknown subject field"
-                + did_you_mean(str(key), SUBJECT_KEYS)
-                + "; known: "
-                + ", ".join(SUBJECT_KEYS),
-            )
+    _unknown_fields(subject, SUBJECT_KEYS, "meta.subject", "unknown subject field", rep,
+                    f"; known: {', '.join(SUBJECT_KEYS)}")
     checks = (
         ("height_m", "m", HEIGHT_RANGE_M, True, "height in metres"),
         ("mass_kg", "kg", MASS_RANGE_KG, True, "body mass in kilograms"),

@@ -13,9 +13,9 @@ from platform_stack import (
     WEIGHTS_DIR,
     Processed,
     Stack,
-    drop,
     embedded,
     production,
+    running,
 )
 
 
@@ -23,13 +23,8 @@ from platform_stack import (
 def stack(request: pytest.FixtureRequest, tmp_path_factory: pytest.TempPathFactory
           ) -> Iterator[Stack]:
     base = tmp_path_factory.mktemp(f"stack-{request.param}")
-    s = production(base) if request.param == "production" else embedded(base)
-    try:
-        s.start()
+    with running(production(base) if request.param == "production" else embedded(base)) as s:
         yield s
-    finally:
-        s.stop()
-        drop(s)
 
 
 @pytest.fixture(scope="session")

@@ -6,25 +6,31 @@ from __future__ import annotations
 
 import contextlib
 import os
-import signal
-import socket
 import subprocess
-import sys
-import time
 import uuid
-from dataclasses import dataclass, field
+from collections.abc import Iterator
+from dataclasses import dataclass
 from pathlib import Path
 
-import httpx
 import pytest
 
 from services.cli.client import GripClient
+from services.cli.local_stack import (
+    CLI,
+    Processes,
+    clean_env,
+    create_schema,
+    drop_queues,
+    drop_schema,
+    free_port,
+    queue_settings,
+    stat,
+)
 from services.settings import Settings
 
 ROOT = Path(__file__).resolve().parents[2]
 PG_ADMIN = "postgresql://postgres@127.0.0.1:5432/test"
 REDIS = "redis://127.0.0.1:6379/13"
-CLI = [sys.executable, "-m", "services.cli.platform"]
 WEIGHTS_DIR = Path(os.environ.get("GRIP_WEIGHTS_DIR") or Settings().weights_dir)
 # what a run that succeeds needs: the shipped checkpoints of the pipeline's networks
 MISSING_WEIGHTS = [n for n in ("kinematics.pt", "dynamics.pt") if not (WEIGHTS_DIR / n).exists()]
@@ -40,16 +46,12 @@ FAST = {  # short intervals so that recovery paths finish within a test
 }
 
 
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
-
-
 def ppid(pid: int) -> int:
     """The parent of process `pid` (Linux /proc)."""
-    stat = Path(f"/proc/{pid}/stat").read_text()
-    return int(stat.rsplit(")", 1)[1].split()[1])
+    st = stat(pid)
+    if st is None:
+        raise ProcessLookupError(pid)
+    return st[0]
 
 
 def pid_of(worker_host: str) -> int:
@@ -66,18 +68,16 @@ class Processed:
 
 
 @dataclass
-class Stack:
-    mode: str
-    base: Path
-    env: dict[str, str]
-    url: str
-    db_url: str
-    blob_root: Path
+class Stack(Processes):
+    """A stack's processes (services.cli.local_stack.Processes) and what the tests ask of it."""
+
+    mode: str = "embedded"
+    url: str = ""
+    db_url: str = ""
+    blob_root: Path = Path()
     schema: str | None = None
     key: str = ""
     other_key: str = ""
-    procs: list[subprocess.Popen[bytes]] = field(default_factory=list)
-    logs: list[Path] = field(default_factory=list)
 
     # ------------------------------------------------------------ processes
 
@@ -90,15 +90,6 @@ class Stack:
             raise AssertionError(f"grip {' '.join(args)} exited {done.returncode}:\n"
                                  f"{done.stdout}\n{done.stderr}")
         return done
-
-    def spawn(self, name: str, *args: str) -> subprocess.Popen[bytes]:
-        log = self.base / f"{name}-{len(self.logs)}.log"
-        self.logs.append(log)
-        with open(log, "wb") as out:
-            proc = subprocess.Popen([*CLI, *args], env=self.env, cwd=ROOT, stdout=out,
-                                    stderr=subprocess.STDOUT, start_new_session=True)
-        self.procs.append(proc)
-        return proc
 
     def start_worker(self) -> subprocess.Popen[bytes]:
         return self.spawn("worker", "worker", "--concurrency", "1", "--loglevel", "warning")
@@ -116,34 +107,8 @@ class Stack:
             self.start_worker()
         self.wait_ready()
 
-    def wait_ready(self, timeout: float = 90.0) -> None:
-        deadline = time.monotonic() + timeout
-        while time.monotonic() < deadline:
-            with contextlib.suppress(httpx.TransportError):
-                if httpx.get(self.url + "/readyz", timeout=2).status_code == 200:
-                    return
-            for p in self.procs:
-                if p.poll() is not None:
-                    raise AssertionError(f"a stack process exited {p.returncode}:\n"
-                                         + self.log_tail())
-            time.sleep(0.2)
-        raise AssertionError("the API did not become ready:\n" + self.log_tail())
-
-    def log_tail(self, chars: int = 4000) -> str:
-        return "\n".join(f"--- {p.name}\n{p.read_text(errors='replace')[-chars:]}"
-                         for p in self.logs if p.exists())
-
-    def stop(self) -> None:
-        for p in reversed(self.procs):  # the whole group: a killed worker's beat lives on
-            with contextlib.suppress(ProcessLookupError, PermissionError):
-                os.killpg(p.pid, signal.SIGTERM)
-        for p in reversed(self.procs):
-            try:
-                p.wait(timeout=30)
-            except subprocess.TimeoutExpired:
-                with contextlib.suppress(ProcessLookupError, PermissionError):
-                    os.killpg(p.pid, signal.SIGKILL)
-                p.wait()
+    def wait_ready(self, url: str = "", timeout: float = 90.0) -> None:
+        super().wait_ready(url or self.url, timeout)
 
     # ------------------------------------------------------------ clients and state
 
@@ -170,34 +135,25 @@ class Stack:
 
 
 def production(base: Path) -> Stack:
-    import psycopg
-
     schema = f"grip_it_{uuid.uuid4().hex[:10]}"
-    with psycopg.connect(PG_ADMIN, autocommit=True) as conn:
-        conn.execute(f'CREATE SCHEMA "{schema}"')
-    db_url = f"{PG_ADMIN}?options=-csearch_path%3D{schema}"
-    tag = uuid.uuid4().hex[:8]
+    db_url = create_schema(PG_ADMIN, schema)
     blob_root = base / "blobs"
     env = stack_env(base, {"GRIP_DATABASE_URL": db_url, "GRIP_BROKER_URL": REDIS,
-                      "GRIP_BLOB_URL": blob_root.as_uri(),
-                      "GRIP_QUEUE": f"grip-it-{tag}.runs",
-                      "GRIP_RENDER_QUEUE": f"grip-it-{tag}.render",
-                      "GRIP_MAINTENANCE_QUEUE": f"grip-it-{tag}.maintenance"})
-    return Stack("production", base, env, env["GRIP_API_URL"], db_url, blob_root, schema)
+                           "GRIP_BLOB_URL": blob_root.as_uri(),
+                           **queue_settings(f"grip-it-{uuid.uuid4().hex[:8]}")})
+    return Stack(base, env, ROOT, mode="production", url=env["GRIP_API_URL"], db_url=db_url,
+                 blob_root=blob_root, schema=schema)
 
 
 def embedded(base: Path) -> Stack:
     env = stack_env(base, {})
-    return Stack("embedded", base, env, env["GRIP_API_URL"],
-                 f"sqlite:///{base / 'var' / 'grip.db'}", base / "var" / "blobs")
+    return Stack(base, env, ROOT, mode="embedded", url=env["GRIP_API_URL"],
+                 db_url=f"sqlite:///{base / 'var' / 'grip.db'}", blob_root=base / "var" / "blobs")
 
 
 def stack_env(base: Path, extra: dict[str, str]) -> dict[str, str]:
     port = free_port()
-    env = {k: v for k, v in os.environ.items() if not k.startswith("GRIP_")}
-    if "GRIP_WEIGHTS_DIR" in os.environ:  # the shipped weights unless told otherwise
-        env["GRIP_WEIGHTS_DIR"] = os.environ["GRIP_WEIGHTS_DIR"]
-    env.update(FAST)
+    env = clean_env(**FAST)
     env.update({"GRIP_VAR_DIR": str(base / "var"), "GRIP_PORT": str(port),
                 "GRIP_API_URL": f"http://127.0.0.1:{port}", "PYTHONUNBUFFERED": "1",
                 "C_FORCE_ROOT": "1"})
@@ -208,16 +164,19 @@ def stack_env(base: Path, extra: dict[str, str]) -> dict[str, str]:
 def drop(stack: Stack) -> None:
     """Remove what a production stack left in PostgreSQL and Redis."""
     if stack.schema:
-        import psycopg
-
-        with psycopg.connect(PG_ADMIN, autocommit=True) as conn:
-            conn.execute(f'DROP SCHEMA IF EXISTS "{stack.schema}" CASCADE')
+        drop_schema(PG_ADMIN, stack.schema)
     if stack.mode == "production":
-        import redis
+        drop_queues(REDIS, [stack.env[k] for k in queue_settings("")])
 
-        r = redis.Redis.from_url(REDIS)
-        for q in (stack.env["GRIP_QUEUE"], stack.env["GRIP_RENDER_QUEUE"],
-                  stack.env["GRIP_MAINTENANCE_QUEUE"]):
-            for k in r.scan_iter(f"*{q}*"):
-                r.delete(k)
-        r.close()
+
+@contextlib.contextmanager
+def running(stack: Stack, settings: dict[str, str] | None = None) -> Iterator[Stack]:
+    """The stack started (with `settings` on top of its environment), and stopped and dropped
+    afterwards: a fixture's body."""
+    stack.env.update(settings or {})
+    try:
+        stack.start()
+        yield stack
+    finally:
+        stack.stop()
+        drop(stack)

@@ -11,20 +11,14 @@ import pytest
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "integration"))
-from platform_stack import Stack, drop, embedded  # noqa: E402
+from platform_stack import Stack, embedded, running  # noqa: E402
 from reliable_stack import RELIABLE  # noqa: E402
 
 
 @pytest.fixture(scope="session")
 def stack(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Stack]:
-    s = embedded(tmp_path_factory.mktemp("reliability"))
-    s.env.update(RELIABLE)
-    try:
-        s.start()
+    with running(embedded(tmp_path_factory.mktemp("reliability")), RELIABLE) as s:
         yield s
-    finally:
-        s.stop()
-        drop(s)
 
 
 @pytest.fixture(scope="session")

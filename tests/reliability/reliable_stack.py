@@ -1,5 +1,5 @@
 """Helpers of the reliability suite: the settings of its embedded stack, the stack's processes
-found from /proc (Linux), waiting on a condition, and session files with new bytes."""
+found from /proc (Linux, with services.cli.local_stack), and waiting on a condition."""
 
 from __future__ import annotations
 
@@ -8,6 +8,8 @@ import time
 from collections.abc import Callable
 from pathlib import Path
 from typing import TypeVar
+
+from services.cli.local_stack import children, cmdline, pids, stat
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "integration"))
 from platform_stack import Stack  # noqa: E402
@@ -22,30 +24,6 @@ RELIABLE = {  # on top of platform_stack.FAST
     "GRIP_RENDER_SECONDS": "1",
     "GRIP_HEADER_TIMEOUT_S": "1",
 }
-
-
-def pids() -> list[int]:
-    return [int(p.name) for p in Path("/proc").iterdir() if p.name.isdigit()]
-
-
-def stat(pid: int) -> tuple[int, int] | None:
-    """(parent pid, process group) of `pid`, None when it is gone."""
-    try:
-        fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
-    except (FileNotFoundError, ProcessLookupError):
-        return None
-    return int(fields[1]), int(fields[2])
-
-
-def cmdline(pid: int) -> str:
-    try:
-        return Path(f"/proc/{pid}/cmdline").read_bytes().replace(b"\0", b" ").decode()
-    except (FileNotFoundError, ProcessLookupError):
-        return ""
-
-
-def children(pid: int) -> list[int]:
-    return [p for p in pids() if (st := stat(p)) is not None and st[0] == pid]
 
 
 def in_group(pgid: int) -> list[int]:
@@ -84,21 +62,6 @@ def worker_pid(stack: Stack) -> int:
     return wait_for("the worker", lambda: next(
         (p for p in children(serve_pid(stack))
          if "services.cli.platform worker" in cmdline(p)), None))
-
-
-def fresh_copy(src: Path, dest: Path, tag: str) -> Path:
-    """`src` with different bytes (a new sha256: a new session, not a deduplicated one)."""
-    import json
-
-    import numpy as np
-
-    with np.load(src, allow_pickle=False) as z:
-        arrays = {k: z[k] for k in z.files}
-    meta = json.loads(str(arrays["meta"]))
-    meta["notes"] = tag
-    arrays["meta"] = np.array(json.dumps(meta))
-    np.savez_compressed(dest, **arrays)
-    return dest
 
 
 def run_row(stack: Stack, run_id: int) -> dict:

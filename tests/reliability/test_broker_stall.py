@@ -13,7 +13,9 @@ from pathlib import Path
 import httpx
 import pytest
 from platform_stack import Stack, needs_weights
-from reliable_stack import broker_pid, fresh_copy, wait_for
+from reliable_stack import broker_pid, wait_for
+
+from services.cli.local_stack import fresh_copy
 
 READYZ_FLOOD = 45  # more than the API's thread pool has threads
 

@@ -14,12 +14,13 @@ import httpx
 import pytest
 from platform_stack import CLI, ROOT, Stack, free_port, needs_weights, pid_of
 from reliable_stack import (
-    fresh_copy,
     in_group,
     run_row,
     wait_for,
     worker_pid,
 )
+
+from services.cli.local_stack import fresh_copy
 
 pytestmark = needs_weights
 
