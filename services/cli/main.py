@@ -241,7 +241,8 @@ def eval_kinematics(
 def eval_dynamics(
     data: Path = typer.Option(..., help="directory of unseen sessions with truth"),
     as_json: bool = typer.Option(False, "--json"),
-    rows: str = typer.Option("abqcd", help="rows to compute (a, b, q = b′ the QP base, c, d)"),
+    rows: str = typer.Option("abqcd", help="rows to compute (a, b, q = b′ the QP base, "
+                             "o = the QP base on the true kinematics, c, d)"),
     markdown_out: Path = typer.Option(None, "--markdown", help="also write the table here"),
     workers: int = typer.Option(2, help="processes"),
     record: bool = typer.Option(False, help="store the figures in the weights manifest"),

@@ -3,6 +3,9 @@
 (a) kinematic baseline: KinematicsNet with integrated root velocity, no physics;
 (b) PD tracking of the estimate with zero residual, plus fall recovery; (b′, key "q") the
 whole-body QP base (wbc.py) alone with zero residual, plus fall recovery;
+(o) the QP base on the session's true kinematics (an oracle estimate; the insoles as
+recorded): what the controller does when the estimate is perfect, which separates the
+controller's own falls and errors from the estimate's;
 (c) the full policy plus fall recovery; (d) (c) without insoles (KinematicsNet trained without
 them, the policy's insole inputs zeroed, and the balance feedforward and the recovery without
 insole signals: `Reference.has_insoles`).
@@ -19,20 +22,21 @@ import numpy as np
 from services.analysis import metrics as m
 from services.body import rotations as rot
 from services.body.skeleton import FOOT_JOINTS, Skeleton
-from services.dynamics.reference import Reference
+from services.dynamics.reference import Reference, perfect_estimate
 from services.dynamics.rollout import DynamicsNet, rollout
 from services.motion.soles import sole_world
 
 ROWS = {"a": "kinematic baseline (integrated velocity)",
         "b": "PD tracking, zero residual + recovery",
         "q": "whole-body QP base alone, zero residual + recovery",
+        "o": "QP base on the true kinematics (oracle estimate)",
         "c": "DynamicsNet + recovery",
         "d": "DynamicsNet + recovery, insoles masked"}
 COLUMNS = ("g_mpjpe_mm", "pa_mpjpe_mm", "mpjre_deg", "foot_penetration_mm",
            "foot_sliding_mm", "jitter", "vgrf_err_pct_bw", "drift_10s_m", "frames_simulated_pct",
            "sequences_without_fall_pct", "qp_fallbacks_per_1000")
 # row q is printed as (b′): it sits between (b) and (c)
-LABELS = {"q": "b′"}
+LABELS = {"q": "b′", "o": "b′ oracle"}
 DRIFT_FRAME = 600
 
 
@@ -86,6 +90,14 @@ def kinematic_baseline(est, session) -> dict[str, np.ndarray]:
             "joint_pos": skel.fk(est.local_quat, est.integrated_root(start))[0]}
 
 
+def oracle_reference(session, name: str = "") -> Reference:
+    """The session's reference with its true kinematics as the estimate."""
+    tr = session.truth
+    est = perfect_estimate(tr["truth_root_pos"], tr["truth_joint_quat"],
+                           session.meta.subject.height_m, session.fps)
+    return Reference.from_estimate(est, session, with_truth=False, name=name)
+
+
 def evaluate_session(path: Path, models: Models, rows: str = "abcd") -> dict[str, dict]:
     from services.kinematics.infer import estimate
     from services.sensors.format import read_session
@@ -100,6 +112,8 @@ def evaluate_session(path: Path, models: Models, rows: str = "abcd") -> dict[str
         out["b"] = score(rollout(ref, models.pd_only), s)
     if "q" in rows and models.qp_base is not None:
         out["q"] = score(rollout(ref, models.qp_base), s)
+    if "o" in rows and models.qp_base is not None:
+        out["o"] = score(rollout(oracle_reference(s, path.name), models.qp_base), s)
     if "c" in rows:
         out["c"] = score(rollout(ref, models.dynamics), s)
     if "d" in rows and models.kinematics_masked is not None:
