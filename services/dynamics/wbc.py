@@ -210,6 +210,8 @@ class WholeBodyController:
               swing: list[int], corners: list[np.ndarray]) -> QpTasks:
         """This state's task targets in QP form (wbc_qp.QpTasks) for the contact sets of
         `_contact_sets`."""
+        if self._plan is not plan:
+            self.prepare(plan)
         tasks = self._motion_tasks(plan, t, residual, swing)
         self._stance_tasks(tasks, stance, corners)
         if corners:
@@ -323,8 +325,6 @@ class WholeBodyController:
     def _centroidal_targets(self, tasks: QpTasks, plan: ContactPlan, t: int) -> None:
         """The centre of mass tracks the plan's (its acceleration is Σf/m + g exactly), and
         the centroidal angular momentum is damped (L̇ = Σ (p − c) × f)."""
-        if self._plan is not plan:
-            self.prepare(plan)
         m, d, g = self.m, self.d, self.g
         mujoco.mj_subtreeVel(m, d)
         c = d.subtree_com[self.root].copy()
@@ -404,8 +404,6 @@ class WholeBodyController:
         d = self.d
         p, v = d.qpos[0:2], d.qvel[0:2]
         xi = p + v / self._omega0
-        if self._plan is not plan:
-            self.prepare(plan)
         p_ref = (plan.root_pos[t, :2] + self._root_shift[t, :2]  # the balanced path's root
                  + self.footholds.shift)
         v_ref = plan.root_vel[t, :2] + self._root_shift_vel[t, :2]
@@ -417,8 +415,6 @@ class WholeBodyController:
         return err * (min(norm, CAPTURE_MAX_M) - CAPTURE_DEADBAND_M) / norm
 
     def _root_acc(self, plan: ContactPlan, t: int, residual: WbcResidual) -> np.ndarray:
-        if self._plan is not plan:
-            self.prepare(plan)
         d, g = self.d, self.g
         p_t = plan.root_pos[t] + self._root_shift[t] + residual.root
         p_t[:2] += self.footholds.shift
