@@ -12,7 +12,7 @@ from tqdm import tqdm
 from services.cli.client import ApiError, GripClient
 
 DEMO_SUBJECT = "DEMO-001"
-DEMO_SEED = 7
+DEMO_SEED = 2
 
 
 def _local_key() -> tuple[str, int]:
@@ -39,11 +39,20 @@ def _revoke(key_id: int) -> None:
 
 
 def example_session(directory: Path, seconds: float) -> Path:
-    """A synthetic walking session (procedural motion through the virtual sensors)."""
-    from services.sensors.dataset import synthesize
+    """A synthetic gait-lab walk (services/motion/example.py) through the noisy virtual
+    sensors, written to directory/demo.npz."""
+    import numpy as np
 
-    return synthesize(directory, sequences=1, seconds=seconds, seed=DEMO_SEED, workers=1,
-                      progress=False)[0]
+    from services.motion.example import straight_walk
+    from services.sensors.format import write_session
+    from services.sensors.noise import NoiseModel
+    from services.sensors.synth import motion_to_session
+
+    motion = straight_walk(DEMO_SEED, seconds)
+    session = motion_to_session(motion, NoiseModel(), np.random.default_rng(DEMO_SEED + 1),
+                                notes=f"grip demo: straight walk, seed {DEMO_SEED}")
+    directory.mkdir(parents=True, exist_ok=True)
+    return write_session(session, directory / "demo.npz")
 
 
 def run_demo(api_url: str | None, key: str | None, seconds: float, out: Path,
