@@ -48,6 +48,7 @@ class Footholds:
         self._alpha = min(1.0, control_dt / SMOOTH_S)
         self._plan: ContactPlan | None = None
         self._pins = np.zeros((0, 2, 2))
+        self.settled_at = np.zeros((2, 2))  # per foot, where it last settled flat
         self.reset()
 
     def reset(self) -> None:
@@ -74,6 +75,7 @@ class Footholds:
         """Foot `side` settled flat at foot_xy (2,) on frame t: its offset from the plan."""
         if self._plan is not plan:
             self.prepare(plan)
+        self.settled_at[side] = foot_xy
         self.offset[side] = foot_xy - self._pins[t, side]
 
     def update(self, plan: ContactPlan, t: int, stance: list[int], com_plan: np.ndarray

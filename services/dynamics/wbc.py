@@ -124,7 +124,6 @@ class WholeBodyController:
         self.last_corners = np.zeros((0, 3))
         self._plan: ContactPlan | None = None  # the plan `prepare` was run for
         self._supported: set[int] = set()  # stance feet flat on the floor
-        self._pins = np.zeros((2, 2))  # where each flat foot settled, horizontally
         self.footholds = Footholds(control_dt)
 
     # -- kinematic helpers -------------------------------------------------------------------
@@ -255,7 +254,8 @@ class WholeBodyController:
             v = J @ qv
             if side in self._supported:  # flat on the floor: held still, and back to where it
                 a = np.zeros(6)  # settled horizontally if the soft friction let it creep
-                a[:2] = -g.stance_kp * (d.xpos[body, :2] - self._pins[side]) - g.stance_kd * v[:2]
+                creep = d.xpos[body, :2] - self.footholds.settled_at[side]
+                a[:2] = -g.stance_kp * creep - g.stance_kd * v[:2]
                 tasks.eq.append((J, a - bias))
                 continue
             # on an edge: no slip of the edge (3 rows); the roll onto the sole is a cost, so a
@@ -391,8 +391,7 @@ class WholeBodyController:
                     pts = self._inset_sole(side, bottoms)
                     supported.add(side)
                     if side not in self._supported:  # settled flat: pinned here
-                        self._pins[side] = d.xpos[self.feet[side], :2]
-                        self.footholds.settled(plan, t, side, self._pins[side])
+                        self.footholds.settled(plan, t, side, d.xpos[self.feet[side], :2])
                 corners.append(pts)
             else:
                 swing.append(side)
