@@ -168,7 +168,7 @@ def test_a_reset_forgets_where_the_feet_settled():
     env.reset(None, qpos=q, qvel=np.zeros(hum.NV))
     ctrl.reset()
     env.step_wbc(lambda: ctrl.command(plan, 10))
-    assert np.allclose(ctrl._pins[:, 0], env.data.xpos[ctrl.feet, 0], atol=0.01)
+    assert np.allclose(ctrl.footholds.settled_at[:, 0], env.data.xpos[ctrl.feet, 0], atol=0.01)
 
 
 def test_the_balanced_com_path_keeps_its_zmp_over_the_standing_foot():
