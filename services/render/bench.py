@@ -16,20 +16,28 @@ from typing import Any
 import numpy as np
 
 from services.render.encode import Mp4Writer
-from services.render.gl import gl_renderer_name, offscreen_renderer, pyrender_module
+from services.render.gl import (
+    PYRENDER_SAMPLES,
+    gl_renderer_name,
+    offscreen_renderer,
+    pyrender_module,
+)
 from services.render.mesh import MeshScene
 from services.render.overlay import Overlay
 from services.render.scene import PartsScene
 from services.render.synthetic import walking_result
-from services.render.video import FPS, HEIGHT, WIDTH, Plan, frames, plan, render_video
+from services.render.video import FPS, HEIGHT, SAMPLES, WIDTH, Plan, frames, plan, render_video
 
 WARMUP_FRAMES = 10
 SCENES: dict[str, type[Any]] = {"one_mesh": MeshScene, "parts": PartsScene}
 BASELINE_SLOT = 1  # the previous scene renders with a renderer of its own
+# per scene: the samples per pixel it draws with (the previous renderer: pyrender's 4×)
+SCENE_SAMPLES = {"one_mesh": SAMPLES, "parts": PYRENDER_SAMPLES}
 
 
 def _renderer(name: str, width: int, height: int) -> Any:
-    return offscreen_renderer(width, height, slot=BASELINE_SLOT if name == "parts" else 0)
+    return offscreen_renderer(width, height, slot=BASELINE_SLOT if name == "parts" else 0,
+                              samples=SCENE_SAMPLES[name])
 
 
 def paired_fps(p: Plan, width: int, height: int, rounds: int) -> dict[str, Any]:
@@ -96,6 +104,7 @@ def _render_breakdown(p: Plan, name: str, width: int, height: int) -> dict[str, 
     spent["empty_scene_render_ms"] = time.perf_counter() - t
     out = {k: round(1000 * v / n, 3) for k, v in spent.items()}
     out["draw_calls"] = sum(len(m.primitives) for m in scene.scene.meshes)
+    out["samples"] = SCENE_SAMPLES[name]
     return out
 
 
@@ -139,9 +148,10 @@ def limits(r: dict[str, Any]) -> str:
         total = ms["pose_ms"] + ms["render_ms"] + ms["overlay_ms"]
         fixed = min(ms["empty_scene_render_ms"], ms["render_ms"])
         draws = ms["render_ms"] - fixed
+        aa = f"{ms['samples']}× multisample resolve" if ms["samples"] else "no multisampling"
         words.append(f"{label}: a frame takes {total:.1f} ms — the render call "
                      f"{ms['render_ms']:.1f} ms ({fixed:.1f} ms the fixed cost of any frame: "
-                     f"clear, 4× MSAA resolve, colour read back; {draws:.1f} ms for "
+                     f"clear, {aa}, colour read back; {draws:.1f} ms for "
                      f"{ms['draw_calls']} draw calls), posing {ms['pose_ms']:.1f} ms, overlay "
                      f"{ms['overlay_ms']:.1f} ms")
     return ("; ".join(words) + f". Encoding (libx264 veryfast, {r['encode_fps']:.0f} frames/s "

@@ -9,13 +9,16 @@ renderer it inherited without touching it, and refuses to render (a clear error,
 
 from __future__ import annotations
 
+import functools
 import os
 import threading
 from types import ModuleType
 from typing import Any
 
 _lock = threading.Lock()
-_renderers: dict[tuple[int, int, int, int], Any] = {}  # (pid, w, h, slot) → OffscreenRenderer
+# (pid, w, h, slot, samples) → OffscreenRenderer
+_renderers: dict[tuple[int, int, int, int, int], Any] = {}
+PYRENDER_SAMPLES = 4  # the multisampling pyrender's main framebuffer is made with
 _inherited: list[Any] = []  # renderers a forked child got from its parent: never freed there
 
 INSTALL_HINT = ("offscreen rendering needs EGL with Mesa: install the Debian packages libegl1 "
@@ -61,29 +64,56 @@ def _noop() -> None:
 os.register_at_fork(after_in_child=_forget_after_fork)
 
 
-def _read_colour_only(self: Any, scene: Any, flags: Any) -> tuple[Any, None]:
+def _read_colour_only(self: Any, samples: int, scene: Any, flags: Any) -> tuple[Any, None]:
     """pyrender's framebuffer read without the depth buffer (the preview needs colour only):
-    resolve the 4× multisampled colour buffer, read it back as RGB, flip it upright.
-    Replaces Renderer._read_main_framebuffer of pyrender 0.1.45 (pinned) on our renderers."""
+    resolve the multisampled colour buffer (when `samples` > 0), read it back as RGBA (Mesa's
+    fast path; the alpha is dropped), flip it upright. Replaces Renderer._read_main_framebuffer
+    of pyrender 0.1.45 (pinned) on our renderers."""
     import numpy as np
     from OpenGL import GL
 
     w, h = self._main_fb_dims
     GL.glBindFramebuffer(GL.GL_READ_FRAMEBUFFER, self._main_fb_ms)
-    GL.glBindFramebuffer(GL.GL_DRAW_FRAMEBUFFER, self._main_fb)
-    GL.glBlitFramebuffer(0, 0, w, h, 0, 0, w, h, GL.GL_COLOR_BUFFER_BIT, GL.GL_LINEAR)
-    GL.glBindFramebuffer(GL.GL_READ_FRAMEBUFFER, self._main_fb)
-    buf = GL.glReadPixels(0, 0, w, h, GL.GL_RGB, GL.GL_UNSIGNED_BYTE)
-    return np.frombuffer(buf, np.uint8).reshape(h, w, 3)[::-1], None
+    if samples:
+        GL.glBindFramebuffer(GL.GL_DRAW_FRAMEBUFFER, self._main_fb)
+        GL.glBlitFramebuffer(0, 0, w, h, 0, 0, w, h, GL.GL_COLOR_BUFFER_BIT, GL.GL_LINEAR)
+        GL.glBindFramebuffer(GL.GL_READ_FRAMEBUFFER, self._main_fb)
+    buf = GL.glReadPixels(0, 0, w, h, GL.GL_RGBA, GL.GL_UNSIGNED_BYTE)
+    return np.frombuffer(buf, np.uint8).reshape(h, w, 4)[::-1, :, :3], None
 
 
-def offscreen_renderer(width: int, height: int, slot: int = 0) -> Any:
-    """This process's pyrender.OffscreenRenderer of `width`×`height`, created on first use
-    (another `slot`: another renderer of that size, with its own context and meshes).
+def _configure(r: Any, samples: int) -> None:
+    """Give the framebuffer pyrender draws into `samples` samples per pixel (0: none), and
+    smooth lines: without multisampling a line's coverage becomes its alpha, which a blended
+    material (the floor grid's) mixes in; with multisampling GL ignores it."""
+    from OpenGL import GL
+
+    inner = r._renderer
+    r._platform.make_current()
+    GL.glEnable(GL.GL_LINE_SMOOTH)
+    GL.glHint(GL.GL_LINE_SMOOTH_HINT, GL.GL_NICEST)
+    if samples == PYRENDER_SAMPLES:
+        return
+    inner._configure_main_framebuffer()  # made on the first render otherwise
+    w, h = inner._main_fb_dims
+    for buffer, fmt in ((inner._main_cb_ms, GL.GL_RGBA),
+                        (inner._main_db_ms, GL.GL_DEPTH_COMPONENT24)):
+        GL.glBindRenderbuffer(GL.GL_RENDERBUFFER, buffer)
+        GL.glRenderbufferStorageMultisample(GL.GL_RENDERBUFFER, samples, fmt, w, h)
+    GL.glBindRenderbuffer(GL.GL_RENDERBUFFER, 0)
+
+
+def offscreen_renderer(width: int, height: int, slot: int = 0,
+                       samples: int = PYRENDER_SAMPLES) -> Any:
+    """This process's pyrender.OffscreenRenderer of `width`×`height` drawing with `samples`
+    samples per pixel (0: no multisampling), created on first use (another `slot`: another
+    renderer of that size, with its own context and meshes).
 
     Its render() returns (colour, None): the depth buffer is not read back (a quarter of the
     frame time on llvmpipe)."""
-    key = (os.getpid(), int(width), int(height), int(slot))
+    if samples not in (0, 2, 4, 8):
+        raise ValueError(f"samples={samples}: must be 0 (no multisampling), 2, 4 or 8")
+    key = (os.getpid(), int(width), int(height), int(slot), int(samples))
     with _lock:
         r = _renderers.get(key)
         if r is None:
@@ -99,7 +129,8 @@ def offscreen_renderer(width: int, height: int, slot: int = 0) -> Any:
                 raise RenderUnavailable(f"no EGL context could be created ({type(e).__name__}: "
                                         f"{e}); {INSTALL_HINT}") from e
             inner = r._renderer
-            inner._read_main_framebuffer = _read_colour_only.__get__(inner)
+            inner._read_main_framebuffer = functools.partial(_read_colour_only, inner, samples)
+            _configure(r, samples)
             _renderers[key] = r
         return r
 

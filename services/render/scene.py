@@ -26,6 +26,13 @@ ARROW = (0.36, 0.20, 0.85)
 HEAD_COLOUR = GROUP_COLOUR["trunk"]
 FLOOR_HALF_M = 20
 GRID_STEP_M = 1.0
+# the grid fades into the floor between these distances (m) from the floor's centre (the
+# camera's target): far lines, closer than a pixel apart, would flicker without multisampling
+GRID_FADE_M = (4.0, 10.0)
+# the grid's lines are translucent, which makes pyrender draw them after the opaque meshes (its
+# transparent pass), so a smoothed line's soft edge blends over whatever lies under it; their
+# colour is chosen to give GRID over the floor
+GRID_ALPHA = 0.9
 
 
 def _box(lo: np.ndarray, hi: np.ndarray) -> trimesh.Trimesh:
@@ -59,21 +66,36 @@ def part_meshes(fig: Figure) -> list[tuple[str, trimesh.Trimesh, tuple[float, fl
     return parts
 
 
+def grid_lines() -> tuple[np.ndarray, np.ndarray]:
+    """The floor grid as line segments one grid step long: (V, 3) vertex positions (pairs)
+    and (V, 4) RGBA colours (GRID_ALPHA translucent) that show over the floor as GRID fading
+    into FLOOR with the distance from the centre."""
+    h = FLOOR_HALF_M
+    ticks = np.arange(-h, h + 1e-9, GRID_STEP_M)
+    a, b = np.meshgrid(ticks, ticks[:-1], indexing="ij")  # a line at a, a segment from b
+    seg = np.stack([np.stack([a, b], -1), np.stack([a, b + GRID_STEP_M], -1)], 2)
+    seg = np.concatenate([seg, seg[..., ::-1]]).reshape(-1, 2)  # lines along y, then along x
+    pos = np.column_stack([seg, np.full(len(seg), 0.003)]).astype(np.float32)
+    lo, hi = GRID_FADE_M
+    fade = np.clip((np.linalg.norm(seg, axis=1) - lo) / (hi - lo), 0.0, 1.0)[:, None]
+    shown = (1 - fade) * np.asarray(GRID) + fade * np.asarray(FLOOR)
+    rgb = (shown - (1 - GRID_ALPHA) * np.asarray(FLOOR)) / GRID_ALPHA
+    return pos, np.column_stack([rgb, np.full(len(rgb), GRID_ALPHA)]).astype(np.float32)
+
+
 def add_floor(pr: Any, scene: Any) -> Any:
     """The floor plane and its grid lines as one node of `scene` (two draw calls)."""
     h = FLOOR_HALF_M
     quad = np.array([[-h, -h, 0], [h, -h, 0], [h, h, 0], [-h, -h, 0], [h, h, 0], [-h, h, 0]],
                     dtype=np.float32)
-    ticks = np.arange(-h, h + 1e-9, GRID_STEP_M)
-    lines = []
-    for t in ticks:
-        lines += [[t, -h, 0.003], [t, h, 0.003], [-h, t, 0.003], [h, t, 0.003]]
     plane = pr.Primitive(positions=quad, mode=pr.constants.GLTF.TRIANGLES,
                          material=pr.MetallicRoughnessMaterial(
                              baseColorFactor=(*FLOOR, 1.0), doubleSided=True))
-    grid = pr.Primitive(positions=np.array(lines, dtype=np.float32),
-                        mode=pr.constants.GLTF.LINES,
-                        material=pr.MetallicRoughnessMaterial(baseColorFactor=(*GRID, 1.0)))
+    pos, rgba = grid_lines()
+    # blended: without multisampling a smoothed line's coverage multiplies its alpha
+    grid = pr.Primitive(positions=pos, color_0=rgba, mode=pr.constants.GLTF.LINES,
+                        material=pr.MetallicRoughnessMaterial(
+                            baseColorFactor=(1.0, 1.0, 1.0, 1.0), alphaMode="BLEND"))
     return scene.add(pr.Mesh([plane, grid]), pose=np.eye(4))
 
 

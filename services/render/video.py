@@ -19,6 +19,9 @@ from services.render.overlay import Overlay
 from services.render.result import RenderInput, render_input
 
 WIDTH, HEIGHT, FPS = 640, 360, 30.0
+# no multisampling: on llvmpipe 4× (2× costs the same) more than doubled a frame's CPU time;
+# the grid's lines are smoothed and fade with distance instead (services/render/scene.py)
+SAMPLES = 0
 DEFAULT_SECONDS = 60.0
 CHUNK_FRAMES = 900  # part transforms are computed this many video frames at a time
 PROGRESS_EVERY = 30  # video frames between progress reports (and cancellation checks)
@@ -75,7 +78,7 @@ def frames(p: Plan, width: int = WIDTH, height: int = HEIGHT, overlay: bool = Tr
     `scene_type` scene (MeshScene; PartsScene for comparison) with `renderer` (default this
     process's offscreen renderer)."""
     pr = pyrender_module()
-    renderer = renderer or offscreen_renderer(width, height)
+    renderer = renderer or offscreen_renderer(width, height, samples=SAMPLES)
     scene = scene_type(pr, p.figure, width / height, p.camera.yfov)
     over = Overlay(width, height, p.inp.duration_s) if overlay else None
     flags = pr.RenderFlags.FLAT

@@ -256,6 +256,41 @@ def test_the_bench_measures_both_scenes_in_alternating_rounds(result: dict[str, 
     assert min(r["cpu_ms_per_frame"].values()) > 0
     fake = {"encode_fps": 100.0, "per_frame_ms": {
         name: {"pose_ms": 1.0, "render_ms": 9.0, "overlay_ms": 1.0,
-               "empty_scene_render_ms": 4.0, "draw_calls": n}
-        for name, n in (("one_mesh", 3), ("parts", 32))}}
-    assert "3 draw calls" in limits(fake) and "32 draw calls" in limits(fake)
+               "empty_scene_render_ms": 4.0, "draw_calls": n, "samples": s}
+        for name, n, s in (("one_mesh", 3, 0), ("parts", 32, 4))}}
+    words = limits(fake)
+    assert "3 draw calls" in words and "32 draw calls" in words
+    assert "no multisampling" in words and "4× multisample resolve" in words
+
+
+def test_without_multisampling_only_edges_change(result: dict[str, np.ndarray]) -> None:
+    """The preview draws without multisampling (a frame's CPU time more than halved on
+    llvmpipe): the same picture as pyrender's 4× but for edge pixels, the grid fading out
+    with distance instead of blurring into the floor."""
+    from services.render.gl import offscreen_renderer
+    from services.render.video import SAMPLES, frames, plan
+
+    p = plan(result, 1.0)
+    plain = np.stack(list(frames(p, overlay=False))).astype(np.int16)
+    four = np.stack(list(frames(p, overlay=False, renderer=offscreen_renderer(W, H, slot=2))))
+    diff = np.abs(plain - four.astype(np.int16)).max(axis=-1)
+    assert SAMPLES == 0
+    assert (diff > 8).mean() < 0.03 and (diff > 40).mean() < 0.005, (diff > 8).mean()
+    assert all(_body_mask(f).sum() > 1500 for f in plain)
+    with pytest.raises(ValueError, match="samples=3"):
+        offscreen_renderer(W, H, samples=3)
+
+
+def test_the_grid_fades_into_the_floor_with_distance() -> None:
+    from services.render.scene import FLOOR, GRID, GRID_FADE_M, grid_lines
+
+    pos, rgba = grid_lines()
+    assert pos.shape == (len(rgba), 3) and len(pos) % 2 == 0
+    dist = np.linalg.norm(pos[:, :2], axis=1)
+    near, far = dist <= GRID_FADE_M[0], dist >= GRID_FADE_M[1]
+    assert near.any() and far.any()
+    a = rgba[:, 3:]
+    assert 0 < a.min() == a.max() < 1  # translucent: drawn after the opaque meshes
+    shown = a * rgba[:, :3] + (1 - a) * np.asarray(FLOOR)  # blended over the floor
+    assert np.allclose(shown[near], GRID, atol=1e-6)
+    assert np.allclose(shown[far], FLOOR, atol=1e-6)
