@@ -66,8 +66,9 @@ os.register_at_fork(after_in_child=_forget_after_fork)
 
 def _read_colour_only(self: Any, samples: int, scene: Any, flags: Any) -> tuple[Any, None]:
     """pyrender's framebuffer read without the depth buffer (the preview needs colour only):
-    resolve the multisampled colour buffer (when `samples` > 0), read it back as RGBA (Mesa's
-    fast path; the alpha is dropped), flip it upright. Replaces Renderer._read_main_framebuffer
+    resolve the multisampled colour buffer (when `samples` > 0), read it back as RGB, flip it
+    upright (a view: copying it is a memcpy, where dropping an RGBA read's alpha costs a
+    strided copy of 2.4 ms a frame). Replaces Renderer._read_main_framebuffer
     of pyrender 0.1.45 (pinned) on our renderers."""
     import numpy as np
     from OpenGL import GL
@@ -78,8 +79,8 @@ def _read_colour_only(self: Any, samples: int, scene: Any, flags: Any) -> tuple[
         GL.glBindFramebuffer(GL.GL_DRAW_FRAMEBUFFER, self._main_fb)
         GL.glBlitFramebuffer(0, 0, w, h, 0, 0, w, h, GL.GL_COLOR_BUFFER_BIT, GL.GL_LINEAR)
         GL.glBindFramebuffer(GL.GL_READ_FRAMEBUFFER, self._main_fb)
-    buf = GL.glReadPixels(0, 0, w, h, GL.GL_RGBA, GL.GL_UNSIGNED_BYTE)
-    return np.frombuffer(buf, np.uint8).reshape(h, w, 4)[::-1, :, :3], None
+    buf = GL.glReadPixels(0, 0, w, h, GL.GL_RGB, GL.GL_UNSIGNED_BYTE)
+    return np.frombuffer(buf, np.uint8).reshape(h, w, 3)[::-1], None
 
 
 def _configure(r: Any, samples: int) -> None:

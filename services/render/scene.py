@@ -69,14 +69,16 @@ def part_meshes(fig: Figure) -> list[tuple[str, trimesh.Trimesh, tuple[float, fl
 def grid_lines() -> tuple[np.ndarray, np.ndarray]:
     """The floor grid as line segments one grid step long: (V, 3) vertex positions (pairs)
     and (V, 4) RGBA colours (GRID_ALPHA translucent) that show over the floor as GRID fading
-    into FLOOR with the distance from the centre."""
+    into FLOOR with the distance from the centre, up to GRID_FADE_M[1]."""
     h = FLOOR_HALF_M
     ticks = np.arange(-h, h + 1e-9, GRID_STEP_M)
     a, b = np.meshgrid(ticks, ticks[:-1], indexing="ij")  # a line at a, a segment from b
     seg = np.stack([np.stack([a, b], -1), np.stack([a, b + GRID_STEP_M], -1)], 2)
-    seg = np.concatenate([seg, seg[..., ::-1]]).reshape(-1, 2)  # lines along y, then along x
-    pos = np.column_stack([seg, np.full(len(seg), 0.003)]).astype(np.float32)
+    seg = np.concatenate([seg, seg[..., ::-1]]).reshape(-1, 2, 2)  # along y, then along x
     lo, hi = GRID_FADE_M
+    # segments faded out entirely are left out: each smoothed line costs llvmpipe its setup
+    seg = seg[np.linalg.norm(seg, axis=2).min(axis=1) < hi].reshape(-1, 2)
+    pos = np.column_stack([seg, np.full(len(seg), 0.003)]).astype(np.float32)
     fade = np.clip((np.linalg.norm(seg, axis=1) - lo) / (hi - lo), 0.0, 1.0)[:, None]
     shown = (1 - fade) * np.asarray(GRID) + fade * np.asarray(FLOOR)
     rgb = (shown - (1 - GRID_ALPHA) * np.asarray(FLOOR)) / GRID_ALPHA

@@ -289,6 +289,7 @@ def test_the_grid_fades_into_the_floor_with_distance() -> None:
     dist = np.linalg.norm(pos[:, :2], axis=1)
     near, far = dist <= GRID_FADE_M[0], dist >= GRID_FADE_M[1]
     assert near.any() and far.any()
+    assert dist.reshape(-1, 2).min(axis=1).max() < GRID_FADE_M[1]  # none drawn as floor only
     a = rgba[:, 3:]
     assert 0 < a.min() == a.max() < 1  # translucent: drawn after the opaque meshes
     shown = a * rgba[:, :3] + (1 - a) * np.asarray(FLOOR)  # blended over the floor
