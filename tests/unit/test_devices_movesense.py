@@ -19,6 +19,7 @@ from services.motion.procedural import generate
 from services.sensors.devices import DeviceImportError, calibrate, import_device, read_generic
 from services.sensors.devices.generic import write_generic
 from services.sensors.devices.movesense import read_movesense, write_movesense
+from services.sensors.devices.raw import ImuStream
 from services.sensors.devices.simulate import simulate
 
 WRISTS = ("left_wrist", "right_wrist")
@@ -114,14 +115,16 @@ def test_bad_movesense_files_name_the_line_or_field(tmp_path):
     short["ArrayGyro"] = short["ArrayGyro"][:3]
     with pytest.raises(DeviceImportError, match=r"IMU6\[1\]: 4 ArrayAcc samples but 3 Array"):
         read_movesense(_log(tmp_path, [_packet(0), short]))
-    with pytest.raises(DeviceImportError, match="Meas has Acc; log /Meas/IMU6 or /Meas/IMU9"):
+    with pytest.raises(DeviceImportError, match=r"no /Meas/Gyro stream \(found Acc\)"):
         read_movesense(_log(tmp_path, [_packet(0)], kind="Acc"))
+    with pytest.raises(DeviceImportError, match="Meas has ECG; log /Meas/IMU6 or /Meas/IMU9, or"):
+        read_movesense(_log(tmp_path, [_packet(0)], kind="ECG"))
     with pytest.raises(DeviceImportError, match=r"Meas.IMU6\[0\].Timestamp: -5 is not"):
         read_movesense(_log(tmp_path, [_packet(-5)]))
     capture = tmp_path / "capture.json"
     capture.write_text(json.dumps({"Body": _packet(0), "Uri": "1/Meas/IMU6/104"}) + "\n"
                        + json.dumps({"Body": _packet(40), "Uri": "1/Meas/ECG/125"}) + "\n")
-    with pytest.raises(DeviceImportError, match=r"capture.json, line 2: Uri '1/Meas/ECG/125'"):
+    with pytest.raises(DeviceImportError, match=r"capture.json, line 2: Uri '1/Meas/ECG/125' is not"):
         read_movesense(capture)
     capture.write_text(json.dumps({"Body": _packet(0)}) + "\n{\"Body\": oops}\n")
     with pytest.raises(DeviceImportError, match=r"capture.json, line 2, column 10"):
@@ -143,3 +146,78 @@ def test_a_bad_movesense_file_in_a_recording_writes_nothing(tmp_path):
     (folder / "manifest.yaml").write_text(yaml.safe_dump(man))
     with pytest.raises(DeviceImportError, match="a Movesense sensor needs a location"):
         read_generic(folder)
+
+
+def _separate(tmp_path, gyro_rate: float = 104.0, gyro_shift_s: float = 0.0, lines=False):
+    """The left wrist as separate Acc and Gyro subscriptions: the gyroscope at `gyro_rate`,
+    its samples `gyro_shift_s` later on the sensor's clock (the source resampled there)."""
+    src = _sim().raw.imus["left_wrist"]
+    t = np.arange(src.time[0] + gyro_shift_s, src.time[-1], 1.0 / gyro_rate)
+    gyro = np.stack([np.interp(t, src.time, src.gyro[:, j]) for j in range(3)], 1)
+    acc_log = json.loads(write_movesense(src, tmp_path / "a.json", separate=True).read_text())
+    gyro_log = json.loads(write_movesense(ImuStream(t, np.zeros_like(gyro), gyro),
+                                          tmp_path / "g.json", separate=True).read_text())
+    path = tmp_path / "left_wrist.json"
+    if not lines:
+        path.write_text(json.dumps({"Meas": {"Acc": acc_log["Meas"]["Acc"],
+                                             "Gyro": gyro_log["Meas"]["Gyro"]}}))
+        return path
+    rows = [(p["Timestamp"], "Acc", 104, p) for p in acc_log["Meas"]["Acc"]] + [
+        (p["Timestamp"], "Gyro", round(gyro_rate), p) for p in gyro_log["Meas"]["Gyro"]]
+    path.write_text("\n".join(json.dumps({"Body": p, "Uri": f"2106300123/Meas/{k}/{r}"})
+                              for _, k, r, p in sorted(rows, key=lambda x: x[0])) + "\n")
+    return path
+
+
+@pytest.mark.parametrize(("rate", "shift", "lines"), [(104.0, 0.0, False), (52.0, 0.007, True),
+                                                      (208.0, 0.003, False)])
+def test_separate_acc_and_gyro_streams_merge_onto_one_time_base(tmp_path, rate, shift, lines):
+    src = _sim().raw.imus["left_wrist"]
+    got = read_movesense(_separate(tmp_path, rate, shift, lines))
+    # the accelerometer's own times, cut to the span the gyroscope covers too
+    full = read_movesense(write_movesense(src, tmp_path / "imu6.json")).time
+    i0 = int(np.searchsorted(full, got.time[0]))
+    keep = np.zeros(len(full), bool)
+    keep[i0:i0 + len(got.time)] = True
+    np.testing.assert_array_equal(got.time, full[keep])
+    assert keep.mean() > 0.99
+    np.testing.assert_allclose(got.acc, src.acc[keep], rtol=1e-6, atol=1e-5)
+    # the gyroscope interpolated from its own samples: exact at the same rate and phase
+    err = np.sqrt(((got.gyro - src.gyro[keep]) ** 2).mean()) / np.sqrt((src.gyro ** 2).mean())
+    assert err < (1e-4 if rate == 104.0 and not shift else 0.05)
+
+
+def test_a_separate_stream_recording_calibrates_like_the_imu6_one(tmp_path):
+    folder = _folder(tmp_path)
+    want = calibrate(read_generic(folder)).session
+    _separate(tmp_path / "rec", 52.0, 0.004)  # replaces left_wrist.json
+    got = calibrate(read_generic(folder)).session
+    n = min(got.num_frames, want.num_frames)
+    assert abs(got.num_frames - want.num_frames) <= 1
+    assert np.degrees(rot.quat_geodesic(got.imu_ori[:n, 0], want.imu_ori[:n, 0])).mean() < 1.0
+
+
+def test_bad_separate_streams_are_refused_naming_what_is_wrong(tmp_path):
+    p = _separate(tmp_path, 52.0, 0.0, lines=True)
+    text = p.read_text().replace("/Meas/Gyro/52", "/Meas/Gyro/104")
+    p.write_text(text)
+    with pytest.raises(DeviceImportError, match=r"left_wrist.json, line 2: Uri: nominal 104 Hz "
+                                                r"but the timestamps give 52.0 Hz"):
+        read_movesense(p)
+    late = [_packet(2000 + 40 * k) for k in range(10)]
+    for q in late:
+        q["ArrayGyro"] = q.pop("ArrayAcc")
+    log = tmp_path / "late.json"
+    log.write_text(json.dumps({"Meas": {"Acc": [_packet(40 * k) for k in range(10)],
+                                        "Gyro": late}}))
+    with pytest.raises(DeviceImportError, match=r"late.json: the streams do not overlap \(Acc "
+                                                r"0.000–0.390 s, Gyro 2.000–2.390 s"):
+        read_movesense(log)
+    log.write_text(json.dumps({"Meas": {"IMU6": [_packet(0)], "Gyro": late}}))
+    with pytest.raises(DeviceImportError, match="both IMU6 and Gyro streams; give one"):
+        read_movesense(log)
+    bad = json.loads(_separate(tmp_path, 104.0).read_text())
+    bad["Meas"]["Gyro"][3]["ArrayGyro"][1]["x"] = "NaN"
+    p.write_text(json.dumps(bad))
+    with pytest.raises(DeviceImportError, match=r"Meas.Gyro\[3\].ArrayGyro\[1\].x: 'NaN'"):
+        read_movesense(p)

@@ -1,24 +1,35 @@
 """Movesense IMU recordings (JSON), read and written.
 
-Movesense sensors measure in packets: a notification of `/Meas/IMU6/{SampleRate}` (or `IMU9`,
-with the magnetometer) holds `Timestamp` (uint32, milliseconds on the sensor's own clock, of
-the packet's first sample) and the arrays `ArrayAcc` (m/s²), `ArrayGyro` (deg/s) and
-`ArrayMagn` (µT) of `{"x", "y", "z"}` samples, as the sensor API (movesense-api meas/imu.yaml)
-defines them. Two files carry them:
+Movesense sensors measure in packets, as the sensor API (movesense-api `meas/*.yaml`) defines
+them; every packet holds `Timestamp` (uint32, milliseconds on the sensor's own clock, of the
+packet's first sample) and arrays of `{"x", "y", "z"}` samples:
+
+* `/Meas/IMU6/{SampleRate}` (or `IMU9`, with the magnetometer): `ArrayAcc` (m/s²),
+  `ArrayGyro` (deg/s) and `ArrayMagn` (µT) in one packet;
+* or one subscription per sensor, each on its own packets: `/Meas/Acc/{SampleRate}`
+  (`ArrayAcc`), `/Meas/Gyro/{SampleRate}` (`ArrayGyro`), optionally `/Meas/Magn/{SampleRate}`
+  (`ArrayMagn`). These are merged onto the accelerometer's sample times (the sensor's one
+  clock): the others are interpolated linearly, over the span all of them cover.
+
+Two files carry them:
 
 * the DataLogger's log, as the Logbook returns it in JSON (the Movesense mobile library, the
-  showcase app): `{"Meas": {"IMU9": [packet, …]}}` (or `"IMU6"`);
+  showcase app): `{"Meas": {"IMU9": [packet, …]}}` (or `"IMU6"`, or `"Acc"` and `"Gyro"` with
+  an optional `"Magn"`);
 * a capture of the notifications, one JSON object per line: `{"Body": packet, "Uri":
-  "<serial>/Meas/IMU9/104", …}` or the bare packet.
+  "<serial>/Meas/IMU9/104", …}` (the kind and rate from the Uri) or the bare IMU packet.
 
 A packet's samples are spread evenly from its timestamp to the next packet's (the last packet
-at the median spacing), so the times follow the sensor's clock and not its nominal rate. The
+at the median spacing), so the times follow the sensor's clock and not its nominal rate; a
+rate in the Uri that the timestamps contradict by more than RATE_TOLERANCE is refused. The
 accelerometer reads the specific force (gravity included), like every IMU here.
 """
 
 from __future__ import annotations
 
 import json
+import re
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -27,7 +38,20 @@ import numpy as np
 from services.sensors.devices.raw import GYRO_UNITS, DeviceImportError, ImuStream
 
 KINDS = ("IMU9", "IMU6")
+SEPARATE = {"Acc": "ArrayAcc", "Gyro": "ArrayGyro", "Magn": "ArrayMagn"}
 MS = 0.001
+RATE_TOLERANCE = 0.1  # measured vs the Uri's nominal rate
+MIN_OVERLAP = 0.5  # share of the accelerometer's span the other streams must cover
+_URI = re.compile(r"/Meas/(IMU6|IMU9|Acc|Gyro|Magn)/(\d+)(?:/|$)")
+
+
+@dataclass
+class _Stream:
+    """One subscription's packets: (where, packet) in file order, and the Uri's rate."""
+
+    packets: list[tuple[str, Any]] = field(default_factory=list)
+    rate_hz: float | None = None
+    rate_where: str = ""
 
 
 def _vectors(where: str, packet: dict[str, Any], key: str) -> np.ndarray:
@@ -45,8 +69,8 @@ def _vectors(where: str, packet: dict[str, Any], key: str) -> np.ndarray:
     return out
 
 
-def _packets(path: Path) -> list[tuple[str, dict[str, Any]]]:
-    """(where, packet) in file order, `where` naming the packet's line or JSON path."""
+def _streams(path: Path) -> dict[str, _Stream]:
+    """The file's streams by kind (IMU6/IMU9, or Acc/Gyro/Magn)."""
     text = path.read_text(errors="replace")
     try:
         doc = json.loads(text)
@@ -58,21 +82,24 @@ def _packets(path: Path) -> list[tuple[str, dict[str, Any]]]:
             raise DeviceImportError(f"{path}, line {e.lineno}, column {e.colno}: not valid "
                                     f"JSON ({e.msg})") from None
         return _lines(path, text)
-    if isinstance(doc, dict) and isinstance(doc.get("Meas"), dict):
-        kind = next((k for k in KINDS if k in doc["Meas"]), None)
-        if kind is None:
-            raise DeviceImportError(f"{path}: Meas has {', '.join(doc['Meas']) or 'nothing'}; "
-                                    "log /Meas/IMU6 or /Meas/IMU9 (accelerometer and gyroscope "
-                                    "in one stream)")
-        packets = doc["Meas"][kind]
-        if not isinstance(packets, list):
+    if not (isinstance(doc, dict) and isinstance(doc.get("Meas"), dict)):
+        return _lines(path, text)
+    meas = doc["Meas"]
+    kinds = [k for k in (*KINDS, *SEPARATE) if k in meas]
+    if not kinds:
+        raise DeviceImportError(f"{path}: Meas has {', '.join(meas) or 'nothing'}; log "
+                                "/Meas/IMU6 or /Meas/IMU9, or /Meas/Acc and /Meas/Gyro")
+    out = {}
+    for kind in kinds:
+        if not isinstance(meas[kind], list):
             raise DeviceImportError(f"{path}: Meas.{kind} is not a list of packets")
-        return [(f"{path}: Meas.{kind}[{k}]", p) for k, p in enumerate(packets)]
-    return _lines(path, text)
+        out[kind] = _Stream([(f"{path}: Meas.{kind}[{k}]", p)
+                             for k, p in enumerate(meas[kind])])
+    return out
 
 
-def _lines(path: Path, text: str) -> list[tuple[str, dict[str, Any]]]:
-    out = []
+def _lines(path: Path, text: str) -> dict[str, _Stream]:
+    out: dict[str, _Stream] = {}
     for n, line in enumerate(text.splitlines(), start=1):
         if not line.strip():
             continue
@@ -86,13 +113,58 @@ def _lines(path: Path, text: str) -> list[tuple[str, dict[str, Any]]]:
         if not isinstance(body, dict) or "Timestamp" not in body:
             raise DeviceImportError(f"{path}, line {n}: not a Movesense IMU notification (no "
                                     "Timestamp)")
-        if uri and not any(f"/Meas/{k}/" in uri for k in KINDS):
-            raise DeviceImportError(f"{path}, line {n}: Uri {uri!r} is not /Meas/IMU6 or "
-                                    "/Meas/IMU9")
-        out.append((f"{path}, line {n}: Body", body))
+        m = _URI.search(uri) if uri else None
+        if uri and m is None:
+            raise DeviceImportError(f"{path}, line {n}: Uri {uri!r} is not /Meas/IMU6, "
+                                    "/Meas/IMU9, /Meas/Acc, /Meas/Gyro or /Meas/Magn with "
+                                    "its sample rate")
+        kind = m.group(1) if m else ("IMU9" if "ArrayMagn" in body else "IMU6")
+        s = out.setdefault(kind, _Stream())
+        if m and s.rate_hz is None:
+            s.rate_hz, s.rate_where = float(m.group(2)), f"{path}, line {n}: Uri"
+        s.packets.append((f"{path}, line {n}: Body", body))
     if not out:
         raise DeviceImportError(f"{path}: no Movesense IMU packets")
     return out
+
+
+def _read(stream: _Stream, keys: tuple[str, ...]) -> tuple[np.ndarray, list[np.ndarray]]:
+    """A stream's sample times (s) and its arrays `keys` (an optional ArrayMagn last)."""
+    stamps: list[tuple[int, int]] = []
+    arrays: list[list[np.ndarray | None]] = [[] for _ in keys]
+    for where, p in stream.packets:
+        if not isinstance(p, dict):
+            raise DeviceImportError(f"{where}: not a packet object")
+        ts = p.get("Timestamp")
+        if isinstance(ts, bool) or not isinstance(ts, int) or ts < 0:
+            raise DeviceImportError(f"{where}.Timestamp: {ts!r} is not a millisecond count "
+                                    "(uint32)")
+        if stamps and ts <= stamps[-1][0]:
+            raise DeviceImportError(f"{where}.Timestamp: {ts} ms is not after the previous "
+                                    f"packet's {stamps[-1][0]} ms")
+        vals = [None if k == "ArrayMagn" and k not in p and len(keys) > 1
+                else _vectors(where, p, k) for k in keys]
+        n = len(vals[0])
+        for k, v in zip(keys, vals, strict=True):
+            if v is not None and len(v) != n:
+                raise DeviceImportError(f"{where}: {n} {keys[0]} samples but {len(v)} {k}")
+        if arrays[-1] and (vals[-1] is None) != (arrays[-1][-1] is None):
+            raise DeviceImportError(f"{where}: ArrayMagn in some packets only")
+        stamps.append((ts, n))
+        for acc, v in zip(arrays, vals, strict=True):
+            acc.append(v)
+    t = _sample_times(stamps)
+    _check_rate(stream, t)
+    return t, [np.concatenate(a) if a[0] is not None else None for a in arrays]
+
+
+def _check_rate(stream: _Stream, t: np.ndarray) -> None:
+    if stream.rate_hz is None or len(t) < 2:
+        return
+    measured = (len(t) - 1) / (t[-1] - t[0])
+    if abs(measured / stream.rate_hz - 1.0) > RATE_TOLERANCE:
+        raise DeviceImportError(f"{stream.rate_where}: nominal {stream.rate_hz:g} Hz but the "
+                                f"timestamps give {measured:.1f} Hz")
 
 
 def read_movesense(path: str | Path) -> ImuStream:
@@ -100,35 +172,43 @@ def read_movesense(path: str | Path) -> ImuStream:
     path = Path(path)
     if not path.is_file():
         raise DeviceImportError(f"{path}: no such file")
-    stamps, acc, gyro, mag = [], [], [], []
-    for where, p in _packets(path):
-        if not isinstance(p, dict):
-            raise DeviceImportError(f"{where}: not a packet object")
-        ts = p.get("Timestamp")
-        if isinstance(ts, bool) or not isinstance(ts, int) or ts < 0:
-            raise DeviceImportError(f"{where}.Timestamp: {ts!r} is not a millisecond count "
-                                    "(uint32)")
-        a, g = _vectors(where, p, "ArrayAcc"), _vectors(where, p, "ArrayGyro")
-        if len(g) != len(a):
-            raise DeviceImportError(f"{where}: {len(a)} ArrayAcc samples but {len(g)} "
-                                    "ArrayGyro")
-        if stamps and ts <= stamps[-1][0]:
-            raise DeviceImportError(f"{where}.Timestamp: {ts} ms is not after the previous "
-                                    f"packet's {stamps[-1][0]} ms")
-        m = _vectors(where, p, "ArrayMagn") if "ArrayMagn" in p else None
-        if m is not None and len(m) != len(a):
-            raise DeviceImportError(f"{where}: {len(a)} ArrayAcc samples but {len(m)} "
-                                    "ArrayMagn")
-        if mag and (m is None) != (mag[-1] is None):
-            raise DeviceImportError(f"{where}: ArrayMagn in some packets only")
-        stamps.append((ts, len(a)))
-        acc.append(a)
-        gyro.append(g)
-        mag.append(m)
-    return ImuStream(time=_sample_times(stamps), acc=np.concatenate(acc),
-                     gyro=np.concatenate(gyro) * GYRO_UNITS["deg/s"],
-                     mag=None if mag[0] is None else np.concatenate(mag),
+    streams = _streams(path)
+    kind = next((k for k in KINDS if k in streams), None)
+    if kind is not None:
+        if len(streams) > 1:
+            raise DeviceImportError(f"{path}: both {kind} and {', '.join(set(streams) - {kind})}"
+                                    " streams; give one sensor's IMU once")
+        t, (acc, gyro, mag) = _read(streams[kind], ("ArrayAcc", "ArrayGyro", "ArrayMagn"))
+    else:
+        t, acc, gyro, mag = _merge(path, streams)
+    return ImuStream(time=t, acc=acc, gyro=gyro * GYRO_UNITS["deg/s"], mag=mag,
                      source=f"Movesense ({path.name})")
+
+
+def _merge(path: Path, streams: dict[str, _Stream]
+           ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray | None]:
+    """Separate Acc / Gyro (/ Magn) streams on the accelerometer's sample times."""
+    missing = [k for k in ("Acc", "Gyro") if k not in streams]
+    if missing:
+        raise DeviceImportError(f"{path}: no /Meas/{missing[0]} stream (found "
+                                f"{', '.join(streams)}); an IMU needs /Meas/Acc and /Meas/Gyro")
+    read = {k: _read(s, (SEPARATE[k],)) for k, s in streams.items()}
+    t = read["Acc"][0]
+    lo = max(r[0][0] for r in read.values())
+    hi = min(r[0][-1] for r in read.values())
+    if hi - lo < MIN_OVERLAP * (t[-1] - t[0]):
+        spans = ", ".join(f"{k} {r[0][0]:.3f}–{r[0][-1]:.3f} s" for k, r in read.items())
+        raise DeviceImportError(f"{path}: the streams do not overlap ({spans} on the sensor's "
+                                f"clock); they must cover at least {MIN_OVERLAP:.0%} of the "
+                                "accelerometer's span together")
+    keep = (t >= lo) & (t <= hi)
+    t = t[keep]
+
+    def on_t(k: str) -> np.ndarray:
+        ts, (x,) = read[k]
+        return np.stack([np.interp(t, ts, x[:, j]) for j in range(3)], 1)
+
+    return t, read["Acc"][1][0][keep], on_t("Gyro"), on_t("Magn") if "Magn" in read else None
 
 
 def _sample_times(stamps: list[tuple[int, int]]) -> np.ndarray:
@@ -140,27 +220,32 @@ def _sample_times(stamps: list[tuple[int, int]]) -> np.ndarray:
     return np.concatenate([t + np.arange(k) * d for t, k, d in zip(ts, n, step, strict=True)])
 
 
-def write_movesense(s: ImuStream, path: str | Path, packet: int = 8) -> Path:
+def _vec(x: np.ndarray) -> list[dict[str, float]]:
+    return [{a: float(f"{v:.7g}") for a, v in zip("xyz", row, strict=True)} for row in x]
+
+
+def _packets(time: np.ndarray, arrays: dict[str, np.ndarray], packet: int) -> list[dict]:
+    return [{"Timestamp": int(round(time[i] / MS)),
+             **{k: _vec(x[i:i + packet]) for k, x in arrays.items()}}
+            for i in range(0, len(time), packet)]
+
+
+def write_movesense(s: ImuStream, path: str | Path, packet: int = 8,
+                    separate: bool = False) -> Path:
     """`s` as a Movesense DataLogger log in JSON: packets of `packet` samples, timestamps in
-    whole milliseconds on the stream's clock (which must not be negative), IMU9 when the
-    stream has a magnetometer, else IMU6."""
+    whole milliseconds on the stream's clock (which must not be negative); IMU9 when the
+    stream has a magnetometer, else IMU6, or with `separate` Acc, Gyro (and Magn) logs."""
     if s.time[0] < 0:
         raise ValueError("Movesense timestamps count milliseconds from the sensor's start: "
                          "the stream's times must not be negative")
     path = Path(path)
-    kind = "IMU9" if s.mag is not None else "IMU6"
-    gyro = s.gyro / GYRO_UNITS["deg/s"]
-
-    def vec(x: np.ndarray) -> list[dict[str, float]]:
-        return [{a: float(f"{v:.7g}") for a, v in zip("xyz", row, strict=True)} for row in x]
-
-    packets = []
-    for i in range(0, len(s.time), packet):
-        sl = slice(i, i + packet)
-        p = {"Timestamp": int(round(s.time[i] / MS)), "ArrayAcc": vec(s.acc[sl]),
-             "ArrayGyro": vec(gyro[sl])}
-        if s.mag is not None:
-            p["ArrayMagn"] = vec(s.mag[sl])
-        packets.append(p)
-    path.write_text(json.dumps({"Meas": {kind: packets}}))
+    arrays = {"ArrayAcc": s.acc, "ArrayGyro": s.gyro / GYRO_UNITS["deg/s"]}
+    if s.mag is not None:
+        arrays["ArrayMagn"] = s.mag
+    if separate:
+        names = {v: k for k, v in SEPARATE.items()}
+        meas = {names[k]: _packets(s.time, {k: x}, packet) for k, x in arrays.items()}
+    else:
+        meas = {"IMU9" if s.mag is not None else "IMU6": _packets(s.time, arrays, packet)}
+    path.write_text(json.dumps({"Meas": meas}))
     return path
