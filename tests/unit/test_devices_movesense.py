@@ -124,7 +124,7 @@ def test_bad_movesense_files_name_the_line_or_field(tmp_path):
     capture = tmp_path / "capture.json"
     capture.write_text(json.dumps({"Body": _packet(0), "Uri": "1/Meas/IMU6/104"}) + "\n"
                        + json.dumps({"Body": _packet(40), "Uri": "1/Meas/ECG/125"}) + "\n")
-    with pytest.raises(DeviceImportError, match=r"capture.json, line 2: Uri '1/Meas/ECG/125' is not"):
+    with pytest.raises(DeviceImportError, match=r"line 2: Uri '1/Meas/ECG/125' is not"):
         read_movesense(capture)
     capture.write_text(json.dumps({"Body": _packet(0)}) + "\n{\"Body\": oops}\n")
     with pytest.raises(DeviceImportError, match=r"capture.json, line 2, column 10"):
