@@ -11,6 +11,14 @@ sample). The same number of events on every device gives the offset as their mea
 when they span DRIFT_MIN_SPAN_S or more (a stomp at the start and at the end of a long
 recording), each clock's drift as a line through the event times; shorter spans leave the
 drift at 0 (100 ppm is 6 ms over a minute, under half a 60 Hz frame).
+
+An insole without an IMU of its own, on its own clock, is tied to its foot IMU's clock by the
+same events seen in its total force (`insole_clock`): the stomp's force transient (above
+FORCE_TAP of the force's stance level, the force steady before and after it) against the foot
+IMU's acceleration impacts. Every pairing of a force event with an impact proposes an offset;
+the offset that pairs the most events within MATCH_S wins, refined as their mean lag (and a
+drift line over a minute or more). No force event, or two offsets pairing as many events, is
+refused as ambiguous; the quality keeps the pairs and their lag spread.
 """
 
 from __future__ import annotations
@@ -30,6 +38,8 @@ TAP_THRESHOLD = (4.0, 4.0, 15.0, 15.0)  # m/s² above the local mean: wrists, fe
 TAP_SMOOTH_S = 0.1  # the local mean that the high-pass removes
 DRIFT_MIN_SPAN_S = 60.0
 QUIET_S, QUIET_GAP_S, QUIET_MS2, QUIET_GYRO = 0.4, 0.15, 1.0, 0.3
+FORCE_TAP, FORCE_QUIET = 0.25, 0.05  # of the force's stance level (its 95th percentile)
+MATCH_S = 0.03  # a force event and an impact this close are the same event
 
 
 @dataclass
@@ -39,6 +49,8 @@ class Clock:
     offset_s: float = 0.0
     drift: float = 0.0
     method: str = "timestamps"
+    events: int | None = None  # sync events paired with the reference (insole_clock)
+    spread_ms: float | None = None  # their lag spread (std) after the fit
 
     def to_reference(self, t: np.ndarray) -> np.ndarray:
         return (t - self.offset_s) / (1.0 + self.drift)
@@ -55,22 +67,41 @@ def device_clocks(raw: RawRecording) -> dict[str, str]:
     return out
 
 
-def _quiet(hp: np.ndarray, gyro: np.ndarray, i: int, rate: float) -> bool:
+def _quiet(hp: np.ndarray, gyro: np.ndarray, i: int, rate: float,
+           hp_max: float = QUIET_MS2) -> bool:
     gap, span = int(QUIET_GAP_S * rate), int(QUIET_S * rate)
     for w in (slice(max(0, i - gap - span), max(0, i - gap)), slice(i + gap, i + gap + span)):
-        if len(hp[w]) < span // 2 or np.abs(hp[w]).max() > QUIET_MS2 or \
+        if len(hp[w]) < span // 2 or np.abs(hp[w]).max() > hp_max or \
                 gyro[w].max() > QUIET_GYRO:
             return False
     return True
 
 
+def _high_pass(t: np.ndarray, x: np.ndarray) -> tuple[np.ndarray, float]:
+    rate = (len(t) - 1) / (t[-1] - t[0])
+    return x - uniform_filter1d(x, max(3, int(TAP_SMOOTH_S * rate)), mode="nearest"), rate
+
+
 def tap_times(t: np.ndarray, acc: np.ndarray, gyro: np.ndarray, threshold: float
               ) -> list[float]:
     """Times of sync events (see the module docstring), device clock."""
-    w = np.linalg.norm(gyro, axis=1)
+    hp, _ = _high_pass(t, np.linalg.norm(acc, axis=1))
+    return _peaks(t, hp, threshold, np.linalg.norm(gyro, axis=1), QUIET_MS2)
+
+
+def force_tap_times(t: np.ndarray, force: np.ndarray) -> list[float]:
+    """Times of sync events in an insole's total force (any unit), device clock."""
+    level = float(np.percentile(force, 95))
+    if level <= 0:
+        return []
+    hp, _ = _high_pass(t, force / level)
+    return _peaks(t, hp, FORCE_TAP, np.zeros(len(t)), FORCE_QUIET)
+
+
+def _peaks(t: np.ndarray, hp: np.ndarray, threshold: float, w: np.ndarray, hp_max: float
+           ) -> list[float]:
+    """Peaks of the high-passed `hp` over `threshold`, quiet on either side, interpolated."""
     rate = (len(t) - 1) / (t[-1] - t[0])
-    norm = np.linalg.norm(acc, axis=1)
-    hp = norm - uniform_filter1d(norm, max(3, int(TAP_SMOOTH_S * rate)), mode="nearest")
     above = np.flatnonzero(hp > threshold)
     out: list[float] = []
     half = max(1, int(0.05 * rate))
@@ -78,7 +109,7 @@ def tap_times(t: np.ndarray, acc: np.ndarray, gyro: np.ndarray, threshold: float
         i0 = above[0]
         seg = slice(max(1, i0 - half), min(len(t) - 1, i0 + half))
         i = seg.start + int(np.argmax(hp[seg]))
-        if _quiet(hp, w, i, rate):
+        if _quiet(hp, w, i, rate, hp_max):
             y0, y1, y2 = hp[i - 1], hp[i], hp[i + 1]
             den = y0 - 2 * y1 + y2
             frac = 0.5 * (y0 - y2) / den if den < 0 else 0.0
@@ -115,6 +146,42 @@ def align(raw: RawRecording,
             out[d] = Clock(float(np.mean(mine - theirs)), 0.0,
                            f"{n} sync event" + ("s" if n > 1 else ""))
     return out
+
+
+def insole_clock(name: str, t: np.ndarray, force: np.ndarray, impacts: list[float],
+                 foot: str) -> Clock:
+    """The Clock of an insole without an IMU of its own (see the module docstring): `t`,
+    `force` its samples, `impacts` its foot IMU's sync events on the reference clock."""
+    mine = np.array(force_tap_times(t, force))
+    if not mine.size or not impacts:
+        raise DeviceImportError(
+            f"{name}: its clock is independent and it has no IMU of its own, so it is aligned "
+            f"by a sync event seen in its force and by {foot}; "
+            + ("its force shows none" if not mine.size else f"{foot} shows none")
+            + " (stomp once while standing still, or give timestamps on a shared clock)")
+    theirs = np.array(impacts)
+    lag = (mine[:, None] - theirs[None, :]).ravel()
+    votes = np.array([(np.abs(lag - x) < MATCH_S).sum() for x in lag])
+    best = float(lag[np.argmax(votes)])
+    rivals = np.abs(lag - best) >= 2 * MATCH_S
+    if rivals.any() and votes[rivals].max() >= votes.max():
+        other = float(lag[rivals][np.argmax(votes[rivals])])
+        raise DeviceImportError(
+            f"{name}: cannot align its clock to {foot}: {len(mine)} force events and "
+            f"{len(theirs)} impacts pair as well at offsets {best:.3f} s and {other:.3f} s; "
+            "stomp once (or once at the start and once at the end) while standing still")
+    d = mine[:, None] - theirs[None, :]
+    i, j = np.nonzero(np.abs(d - best) < MATCH_S)
+    keep = np.unique(i, return_index=True)[1]  # one impact per force event
+    a, b = mine[i[keep]], theirs[j[keep]]
+    if len(a) >= 2 and b[-1] - b[0] >= DRIFT_MIN_SPAN_S:
+        drift, offset = np.polyfit(b, a, 1)
+        drift -= 1.0
+    else:
+        drift, offset = 0.0, float(np.mean(a - b))
+    spread = float(np.std(a - (offset + (1 + drift) * b))) * 1000.0
+    return Clock(float(offset), float(drift), f"{len(a)} force event{'s' * (len(a) > 1)} "
+                 f"paired with {foot}'s impacts", len(a), round(spread, 3))
 
 
 def grid(spans: list[tuple[float, float]]) -> np.ndarray:

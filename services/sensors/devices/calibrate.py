@@ -1,7 +1,8 @@
 """Calibration of a raw recording into a session v1 (60 Hz, body frames), with its quality.
 
-1. Clocks: `align` (timestamps, or a stomp / jump as the sync event); every device resampled
-   onto the 60 Hz grid they all cover.
+1. Clocks: `align` (timestamps, or a stomp / jump as the sync event; an insole without an IMU
+   of its own by the stomp in its force against its foot IMU's impacts, `align.insole_clock`);
+   every device resampled onto the 60 Hz grid they all cover.
 2. Orientation: the device's own quaternion where it gives one, else VQF (Laidig & Seel 2023,
    the `vqf` package, offline 6D, 9D with a magnetometer) from gyroscope and accelerometer.
    Each device's earth frame has its own unknown heading. The filter takes its vertical from
@@ -29,7 +30,8 @@
 Quality (`meta.devices[...]["calibration"]`): per IMU the gravity-axis angle (accelerometer
 vs the filter's vertical while standing) and the heading spread (stride-to-stride directions
 for feet, the arm-swing axis's minor / major spread for wrists), per insole the body-weight
-ratio in single support and its quiet-stance share, per device the clock offset and drift,
+ratio in single support and its quiet-stance share, per device the clock offset and drift
+(for an insole aligned by its force, the events paired and their lag spread),
 and `warnings` where a residual is past `quality.LIMITS`.
 A recording without a still period, a walking stretch, a sync event (independent clocks) or
 any device is refused with an error naming what is missing.
@@ -52,6 +54,7 @@ from services.sensors.devices.raw import (
     INSOLE_LOCATIONS,
     DeviceImportError,
     ImuStream,
+    InsoleStream,
     RawRecording,
 )
 from services.sensors.format import Session, SessionMeta, Subject
@@ -216,6 +219,14 @@ def _resample(raw: RawRecording) -> _Rec:
     dev_of = al.device_clocks(raw)
     imus = {loc: raw.imu(loc) for loc in IMU_LOCATIONS}
     clocks = al.align(raw, {dev_of[loc]: (s.time, s.acc, s.gyro) for loc, s in imus.items()})
+    for side, s in raw.insoles.items():
+        if not raw.shared_clock and s.imu is None:  # tied to its foot IMU by the force
+            foot, k = f"{side}_foot", INSOLE_LOCATIONS.index(side)
+            imu, clock = imus[foot], clocks[dev_of[foot]]
+            impacts = al.tap_times(imu.time, imu.acc, imu.gyro, al.TAP_THRESHOLD[2 + k])
+            clocks[f"{side}_insole"] = al.insole_clock(
+                f"{raw.source}: {side} insole", s.time, _raw_force(s)[0],
+                list(clock.to_reference(np.array(impacts))), foot)
     ref_t = {loc: clocks[dev_of[loc]].to_reference(s.time) for loc, s in imus.items()}
     ins_t = {k: clocks[f"{k}_insole"].to_reference(s.time) if f"{k}_insole" in clocks
              else s.time for k, s in raw.insoles.items()}
@@ -285,18 +296,21 @@ def calibrate(raw: RawRecording) -> Calibrated:
                                                  session.meta.devices.items()})
 
 
+def _raw_force(s: InsoleStream) -> tuple[np.ndarray, np.ndarray]:
+    """An insole's total force (N, up to its unknown gain) and CoP, on its own samples."""
+    if s.force is not None and s.cop is not None:  # the insole software's own
+        return np.clip(s.force, 0.0, None), s.cop
+    cell_f = np.clip(s.pressure, 0.0, None) * 1000.0 * s.cells[:, 2]  # N
+    f = cell_f.sum(1)
+    return f, np.where(f[:, None] > 1e-9,
+                       cell_f @ s.cells[:, :2] / np.maximum(f, 1e-9)[:, None], 0.0)
+
+
 def _insoles(raw: RawRecording, ins_t: dict[str, np.ndarray], t: np.ndarray,
              still: tuple[int, int]) -> tuple[np.ndarray, np.ndarray, dict[str, Any]]:
     forces, cops = [], []
     for side in INSOLE_LOCATIONS:
-        s = raw.insoles[side]
-        if s.force is not None and s.cop is not None:  # the insole software's own
-            f, c = np.clip(s.force, 0.0, None), s.cop
-        else:
-            cell_f = np.clip(s.pressure, 0.0, None) * 1000.0 * s.cells[:, 2]  # N
-            f = cell_f.sum(1)
-            c = np.where(f[:, None] > 1e-9,
-                         cell_f @ s.cells[:, :2] / np.maximum(f, 1e-9)[:, None], 0.0)
+        f, c = _raw_force(raw.insoles[side])
         forces.append(np.interp(t, ins_t[side], f))
         cops.append(al.linear(ins_t[side], c, t))
     raw_f = np.stack(forces, 1)
@@ -333,6 +347,8 @@ def _session(raw: RawRecording, t: np.ndarray, ori: np.ndarray, free: np.ndarray
         q = quality.get(loc if loc in IMU_LOCATIONS else f"{loc}_insole", {})
         cal = {**q, "clock_offset_s": round(clock.offset_s, 6),
                "clock_drift_ppm": round(1e6 * clock.drift, 2), "clock_method": clock.method}
+        if clock.events is not None:
+            cal |= {"clock_events": clock.events, "clock_spread_ms": clock.spread_ms}
         if found := quality_warnings(cal):
             cal["warnings"] = found
         devices[loc] = {**desc, "calibration": cal}
