@@ -89,6 +89,26 @@ def _true_time(sim, side: str) -> np.ndarray:
     return clock.to_reference(sim.raw.imus[f"{side}_foot"].time)
 
 
+def test_two_stomps_a_minute_apart_give_the_insole_drift():
+    m = generate([Stand(66.0)], Subject(1.7, 70.0), 120.0)
+    sim = simulate(m, np.random.default_rng(7), taps=(1.0, 64.0))
+    ins = sim.raw.insoles["right"]
+    imu, dev = ins.imu, "right_insole"
+    offset, drift = 1.3, 80e-6
+    t_ins = (1 + drift) * ins.time + offset
+    foot = al.Clock(sim.offsets[dev], sim.drifts[dev])  # the foot IMU's clock on the true one
+    impacts = foot.to_reference(np.array(al.tap_times(imu.time, imu.acc, imu.gyro,
+                                                      al.TAP_THRESHOLD[3])))
+    force = ins.pressure.sum(1)
+    got = al.insole_clock("right insole", t_ins, force, list(impacts), "right_foot")
+    assert got.events == 2 and got.method == "2 force events paired with right_foot's impacts"
+    t_true = foot.to_reference(imu.time)
+    err = got.to_reference((1 + drift) * (1 + sim.drifts[dev]) * t_true
+                           + (1 + drift) * sim.offsets[dev] + offset) - t_true
+    assert np.abs(err).max() < 0.002
+    assert got.drift == pytest.approx((1 + drift) * (1 + sim.drifts[dev]) - 1, abs=20e-6)
+
+
 def _flatten(sim, side: str, a: float, b: float) -> None:
     """The insole's pressure held at its value at true time `a` until `b` (no event there)."""
     i, j = np.searchsorted(_true_time(sim, side), [a, b])
@@ -107,7 +127,8 @@ def test_a_force_without_the_stomp_is_refused():
 def test_a_force_pairing_two_ways_is_refused_as_ambiguous():
     sim, _ = _recording(0)
     ins = sim.raw.insoles["left"]
-    x = (_true_time(sim, "left") - TAP_S - 1.2) / 0.025  # a second force transient the foot IMU does not feel
+    # a second force transient, one the foot IMU does not feel
+    x = (_true_time(sim, "left") - TAP_S - 1.2) / 0.025
     ins.pressure *= 1.0 + 1.5 * np.clip((1 - 2 * x ** 2) * np.exp(-x ** 2), 0, None)[:, None]
     with pytest.raises(DeviceImportError, match=r"left insole: cannot align its clock to "
                                                 r"left_foot: 2 force events and 1 impacts "
