@@ -13,8 +13,9 @@ import pytest
 from services.motion.activities import Stand, Walk
 from services.motion.gait_params import GaitParams, Subject
 from services.motion.procedural import generate
-from services.sensors.devices import DeviceImportError, calibrate
+from services.sensors.devices import DeviceImportError, calibrate, read_generic
 from services.sensors.devices import align as al
+from services.sensors.devices.generic import write_generic
 from services.sensors.devices.simulate import simulate
 
 SIDES = ("left", "right")
@@ -87,6 +88,16 @@ def _true_time(sim, side: str) -> np.ndarray:
     dev = f"{side}_insole"
     clock = al.Clock(sim.offsets[dev], sim.drifts[dev])
     return clock.to_reference(sim.raw.imus[f"{side}_foot"].time)
+
+
+def test_the_generic_layout_carries_an_insole_without_an_imu(tmp_path):
+    sim, injected = _recording(1)
+    folder = write_generic(sim.raw, tmp_path / "rec", {**sim.rates, "left_foot": 104.0,
+                                                       "right_foot": 104.0})
+    back = read_generic(folder)
+    assert all(back.insoles[side].imu is None for side in SIDES) and not back.shared_clock
+    errors = _alignment_error_ms(sim, injected, calibrate(back).session.meta.devices)
+    assert max(errors.values()) < 2.0, errors
 
 
 def test_two_stomps_a_minute_apart_give_the_insole_drift():
