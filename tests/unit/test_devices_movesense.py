@@ -221,3 +221,25 @@ def test_bad_separate_streams_are_refused_naming_what_is_wrong(tmp_path):
     p.write_text(json.dumps(bad))
     with pytest.raises(DeviceImportError, match=r"Meas.Gyro\[3\].ArrayGyro\[1\].x: 'NaN'"):
         read_movesense(p)
+
+
+def test_a_magnetometer_stream_is_merged_too(tmp_path):
+    def packets(key: str, n: int, f) -> list[dict]:
+        # 10 packets of n samples, 40 ms apart: value x = f(sample time in s)
+        return [{"Timestamp": 40 * k, key: [{"x": f(0.04 * k + 0.04 * i / n), "y": 0.0,
+                                             "z": 1.0} for i in range(n)]} for k in range(10)]
+
+    log = tmp_path / "imu9.json"
+    log.write_text(json.dumps({"Meas": {"Acc": packets("ArrayAcc", 4, lambda t: 9.8),
+                                        "Gyro": packets("ArrayGyro", 8, lambda t: 100 * t),
+                                        "Magn": packets("ArrayMagn", 2, lambda t: 50 * t)}}))
+    got = read_movesense(log)
+    assert got.time[0] == 0.0 and got.time[-1] == pytest.approx(0.38)  # Magn ends at 0.38 s
+    np.testing.assert_allclose(got.mag[:, 0], 50 * got.time, atol=1e-9)
+    np.testing.assert_allclose(got.gyro[:, 0], np.radians(100 * got.time), atol=1e-9)
+    assert (got.acc[:, 0] == 9.8).all()
+    magn_only = json.loads(log.read_text())
+    del magn_only["Meas"]["Acc"]
+    log.write_text(json.dumps(magn_only))
+    with pytest.raises(DeviceImportError, match=r"no /Meas/Acc stream \(found Gyro, Magn\)"):
+        read_movesense(log)
