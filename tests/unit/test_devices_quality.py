@@ -53,3 +53,6 @@ def test_the_warnings_say_which_residual_and_why():
     assert len(w) == 2 and "gravity axis 4.2°" in w[0] and "not straight" in w[1]
     assert "unchecked" in warnings({"body_weight_ratio_single_support": None})[0]
     assert "leaned on one foot" in warnings({"quiet_stance_share": 0.8})[0]
+    assert warnings({"clock_events": 2, "clock_spread_ms": 1.5}) == []
+    assert "disagree with the foot IMU's impacts by 14.0 ms" in \
+        warnings({"clock_events": 2, "clock_spread_ms": 14.0})[0]

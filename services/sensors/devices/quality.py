@@ -16,6 +16,7 @@ LIMITS = {
     "heading_spread_deg": 10.0,  # stride directions (feet) / arm-swing axis (wrists)
     "body_weight_ratio_single_support": (0.8, 1.2),  # one insole's load, body weights
     "quiet_stance_share": (0.3, 0.7),  # one insole's share of the still standing
+    "clock_spread_ms": 10.0,  # an insole's paired force events vs its foot IMU's impacts
 }
 
 
@@ -46,4 +47,9 @@ def warnings(q: dict[str, Any]) -> list[str]:
             out.append(f"carries {100 * s:.0f} % of the body weight in the still standing "
                        f"(expected {100 * lo:.0f}–{100 * hi:.0f} %): the subject leaned on "
                        "one foot, or the insoles read unevenly")
+    c = q.get("clock_spread_ms")
+    if c is not None and c > LIMITS["clock_spread_ms"]:
+        out.append(f"its force events disagree with the foot IMU's impacts by {c:.1f} ms "
+                   f"(over {LIMITS['clock_spread_ms']:g} ms): a stomp paired with the wrong "
+                   "impact, or a drifting clock; check the time alignment")
     return out
