@@ -194,7 +194,8 @@ def test_a_separate_stream_recording_calibrates_like_the_imu6_one(tmp_path):
     got = calibrate(read_generic(folder)).session
     n = min(got.num_frames, want.num_frames)
     assert abs(got.num_frames - want.num_frames) <= 1
-    assert np.degrees(rot.quat_geodesic(got.imu_ori[:n, 0], want.imu_ori[:n, 0])).mean() < 1.0
+    err = np.degrees(rot.quat_geodesic(got.imu_ori[:n, 0], want.imu_ori[:n, 0]))
+    assert err.mean() < 0.1 and err.max() < 0.5  # measured 0.017° / 0.15°
 
 
 def test_bad_separate_streams_are_refused_naming_what_is_wrong(tmp_path):
