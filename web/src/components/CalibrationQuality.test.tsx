@@ -62,6 +62,17 @@ describe("calibration quality", () => {
     expect(right.textContent).toContain("75");
   });
 
+  it("shows how well an insole on its own clock was aligned by its events", () => {
+    const own = { clock_events: 2, clock_spread_ms: 3.25, clock_method: "2 force events paired with left_foot's impacts" };
+    const rows = calibrationRows({ devices: { ...devices, left: insole(0.96, 0.5, own) } });
+    expect(rows[4]).toMatchObject({ clockEvents: 2, clockSpreadMs: 3.25 });
+    expect(rows[0]).toMatchObject({ clockEvents: null, clockSpreadMs: null });
+    render(<CalibrationQuality session={session({ devices: { ...devices, left: insole(0.96, 0.5, own) } })} />);
+    const left = screen.getByRole("row", { name: /Left insole/ });
+    expect(left.textContent).toContain("± 3.3 ms over 2 events");
+    expect(screen.getByRole("row", { name: /Left wrist/ }).textContent).not.toContain("events");
+  });
+
   it("says so when every residual is within its limit", () => {
     const clean = { ...devices, left: insole(0.96, 0.5), right: insole(null, 0.5) };
     render(<CalibrationQuality session={session({ devices: clean })} />);

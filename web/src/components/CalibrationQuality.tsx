@@ -49,6 +49,12 @@ export function CalibrationQuality({ session }: { session: SessionRecord | undef
                 <td>
                   {fmtNumber(r.clockOffsetMs, 1)} ms · {fmtNumber(r.clockDriftPpm, 1)} ppm
                   {r.clockMethod && <span className="unit"> ({r.clockMethod})</span>}
+                  {r.clockSpreadMs !== null && (
+                    <span className="unit clock-spread">
+                      {" "}
+                      ± {fmtNumber(r.clockSpreadMs, 1)} ms over {r.clockEvents ?? "–"} events
+                    </span>
+                  )}
                 </td>
                 <td>
                   {r.warnings.length ? (

@@ -14,6 +14,8 @@ export interface CalibrationRow {
   clockOffsetMs: number | null;
   clockDriftPpm: number | null;
   clockMethod: string;
+  clockEvents: number | null; // an insole aligned by its own events: how many were paired
+  clockSpreadMs: number | null; // and how far their lags spread
   warnings: string[];
 }
 
@@ -51,6 +53,8 @@ export function calibrationRows(meta: Record<string, unknown> | null | undefined
       clockOffsetMs: offset === null ? null : offset * 1000,
       clockDriftPpm: num(c.clock_drift_ppm),
       clockMethod: typeof c.clock_method === "string" ? c.clock_method : "",
+      clockEvents: num(c.clock_events),
+      clockSpreadMs: num(c.clock_spread_ms),
       warnings: Array.isArray(c.warnings) ? c.warnings.filter((w): w is string => typeof w === "string") : [],
     });
   }
