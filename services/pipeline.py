@@ -60,6 +60,7 @@ def _validate(ctx: Context, progress: StageProgress) -> None:
 
     ctx.session = load_session(ctx.session_path)
     s = ctx.session
+    s.truth.clear()  # the stages never use a truth the session carries; it is frames long
     ctx.metrics["session"] = {"frames": s.num_frames, "fps": s.fps,
                               "duration_s": round(s.duration, 3)}
 
@@ -91,15 +92,19 @@ def _kinematics(ctx: Context, progress: StageProgress) -> None:
 
 
 def _dynamics(ctx: Context, progress: StageProgress) -> None:
-    from services.dynamics.reference import Reference
-    from services.dynamics.rollout import rollout, shipped_dynamics
-
-    ref = Reference.from_estimate(ctx.kinematics, ctx.session, with_truth=False)
-    out = rollout(ref, shipped_dynamics(), progress=progress)
-    ctx.arrays.update(out)
-    src = out["source"]
     from services.analysis.gait import recovered_stretches
+    from services.dynamics.rollout import Collect, rollout_windows, shipped_dynamics
+    from services.dynamics.windows import session_windows, spans
 
+    T = ctx.session.num_frames
+    # a window of the reference at a time; the simulated frames overwrite the kinematic
+    # baseline's arrays in place as they are final
+    windows = session_windows(ctx.kinematics, ctx.session, spans(T))
+    sink = Collect(T, ctx.arrays)
+    out = rollout_windows(windows, T, shipped_dynamics(), sink, progress=progress)
+    ctx.kinematics = None  # the estimate is frames long; nothing after this stage needs it
+    ctx.arrays.update(out)
+    src = ctx.arrays["source"]
     # recoveries: stretches of recovered frames (falls within a second of each other share one)
     ctx.metrics["dynamics"] = {"frames_simulated_pct": round(100 * float((src == 0).mean()), 2),
                                "recoveries": recovered_stretches(src)}

@@ -212,6 +212,9 @@ class Reference:
     insole_contact: np.ndarray | None  # (T, 2)
     truth: Truth | None = None
     name: str = ""
+    # where `est_root_pos` starts (3,); None: the rest pelvis height over the origin. A window
+    # of a longer reference starts where the whole one's path is at its first frame.
+    root_start: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         if not (np.isfinite(self.fps) and self.fps > 0):
@@ -239,6 +242,8 @@ class Reference:
             self.insole_contact = _array("insole_contact", self.insole_contact, (T, 2))
         if self.truth is not None and self.truth.num_frames != T:
             raise ValueError(f"truth has {self.truth.num_frames} frames, the estimate {T}")
+        if self.root_start is not None:
+            self.root_start = _array("root_start", self.root_start, (3,))
 
     @property
     def has_insoles(self) -> bool:
@@ -249,24 +254,30 @@ class Reference:
     @classmethod
     def from_estimate(cls, estimate: KinematicEstimate, session: Session, *,
                       with_truth: bool = True, mask_insoles: bool = False,
-                      name: str = "") -> Reference:
+                      name: str = "", frames: slice | None = None,
+                      root_start: np.ndarray | None = None) -> Reference:
         """From KinematicsNet's estimate of a 60 Hz session; truth from its truth_* arrays.
         `mask_insoles`: a reference without insoles (zeroed in the policy's sensor inputs, and
-        no insole signals for the balance feedforward or the recovery)."""
-        from services.kinematics.features import session_features
-
+        no insole signals for the balance feedforward or the recovery). `frames` (a slice
+        with step 1) makes the reference of those frames only, its path starting at
+        `root_start` (see the field)."""
         if abs(float(estimate.fps) - float(session.fps)) > 1e-6 * session.fps:
             raise ValueError(f"estimate at {estimate.fps} Hz, session at {session.fps} Hz")
+        k = frames if frames is not None else slice(None)
+        if k.step not in (None, 1):
+            raise ValueError(f"frames={k} must be a slice with step 1")
         subj = session.meta.subject
-        truth = session_truth(session) if with_truth else None
+        truth = session_truth(session, k) if with_truth else None
+        x = sensor_features(session.imu_ori[k], session.imu_acc[k], session.insole_grf[k],
+                            session.insole_cop[k], session.insole_contact[k], subj.mass_kg,
+                            subj.height_m, mask_insoles)
         return cls(fps=float(estimate.fps), height_m=subj.height_m, mass_kg=subj.mass_kg,
-                   joint_rel=estimate.joint_rel, global_quat=estimate.global_quat,
-                   local_quat=estimate.local_quat, key_vel=estimate.key_vel,
-                   sensors=session_features(session, mask_insoles=mask_insoles),
-                   insole_grf=None if mask_insoles else session.insole_grf,
-                   insole_cop=None if mask_insoles else session.insole_cop,
-                   insole_contact=None if mask_insoles else session.insole_contact,
-                   truth=truth, name=name)
+                   joint_rel=estimate.joint_rel[k], global_quat=estimate.global_quat[k],
+                   local_quat=estimate.local_quat[k], key_vel=estimate.key_vel[k], sensors=x,
+                   insole_grf=None if mask_insoles else session.insole_grf[k],
+                   insole_cop=None if mask_insoles else session.insole_cop[k],
+                   insole_contact=None if mask_insoles else session.insole_contact[k],
+                   truth=truth, name=name, root_start=root_start)
 
     @classmethod
     def from_motion(cls, motion: Motion, *, name: str = "") -> Reference:
@@ -341,7 +352,9 @@ class Reference:
     def est_root_pos(self) -> np.ndarray:
         """Root trajectory (T, 3) integrated from the estimated root velocity, starting at the
         rest pelvis height over the origin (the estimate has no global position)."""
-        start = np.array([0.0, 0.0, Skeleton(self.height_m).rest_root_height])
+        start = self.root_start
+        if start is None:
+            start = np.array([0.0, 0.0, Skeleton(self.height_m).rest_root_height])
         return start + positions(self.key_vel[:, ROOT_KEY], self.fps)
 
     @cached_property
@@ -433,12 +446,14 @@ def target_angles(ref: Reference, t: int) -> np.ndarray:
     return ref.targets[t]
 
 
-def session_truth(session: Session) -> Truth | None:
-    """The Truth carried by a session's truth_* arrays, or None when it has none."""
+def session_truth(session: Session, frames: slice | None = None) -> Truth | None:
+    """The Truth carried by a session's truth_* arrays (of `frames`: all when None), or None
+    when it has none."""
     keys = ("truth_root_pos", "truth_joint_quat", "truth_joint_pos", "truth_contact")
     if not all(k in session.truth for k in keys):
         return None
-    return Truth(*(session.truth[k] for k in keys))
+    k = frames if frames is not None else slice(None)
+    return Truth(*(session.truth[key][k] for key in keys))
 
 
 STANDING_SHOULDER_DEG = 75.0  # arms hanging 15° out from the sides

@@ -18,7 +18,7 @@ insoles, `recovery_contact`: the feet the estimate holds still share the body we
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 from functools import lru_cache
 from pathlib import Path
@@ -29,7 +29,7 @@ import torch
 from services.body import humanoid as hum
 from services.body.skeleton import FOOT_JOINTS, KEY_JOINTS, Skeleton
 from services.dynamics.amp import WINDOW, Discriminator, frame_features
-from services.dynamics.contact_plan import build_plan
+from services.dynamics.contact_plan import ContactPlan, build_plan
 from services.dynamics.env import BaseControl, HumanoidEnv, StepResult
 from services.dynamics.policy import ActorCritic
 from services.dynamics.reference import Reference
@@ -37,7 +37,9 @@ from services.dynamics.state_difference import SimState
 from services.dynamics.wbc import WholeBodyController
 from services.dynamics.wbc_config import ACTION_DIM, ZERO_RESIDUAL, WbcResidual
 from services.dynamics.wbc_env import QP_BOUNDS, ResidualBounds, qp_start_state
+from services.dynamics.windows import Span, Window, reference_windows
 from services.motion.soles import sole_world
+from services.result import FRAME_FIELDS
 
 ROOT_KEY = KEY_JOINTS.index(0)
 FOOT_KEYS = (KEY_JOINTS.index(FOOT_JOINTS[0]), KEY_JOINTS.index(FOOT_JOINTS[1]))
@@ -197,43 +199,84 @@ def _window(inputs: list[dict[str, np.ndarray]]) -> np.ndarray:
     return frame_features(**batch).reshape(-1)
 
 
-class _Recorder:
-    """Result arrays of a rollout, filled frame by frame; the simulated frames' local
-    rotations are converted from their qpos in one batch by `finish`."""
+# the trailing shape of each of the RESULT's per-frame arrays (services.result.FRAME_FIELDS)
+FRAME_SHAPES = dict(zip(FRAME_FIELDS, [(3,), (24, 4), (24, 3), (23, 3), (2, 3), (2,), ()],
+                        strict=True))
+Sink = Callable[[int, dict[str, np.ndarray]], None]
 
-    def __init__(self, T: int) -> None:
-        self.a = {"root_pos": np.zeros((T, 3)), "joint_quat": np.zeros((T, 24, 4)),
-                  "joint_pos": np.zeros((T, 24, 3)), "torque": np.zeros((T, 23, 3)),
-                  "grf": np.zeros((T, 2, 3)), "contact": np.zeros((T, 2)),
-                  "source": np.zeros(T)}
-        self.qpos = np.zeros((T, hum.NQ))
+
+class _Recorder:
+    """Result arrays of the frames [base, base + capacity), filled frame by frame (indexed by
+    session frame); `emit` hands the finished ones to the sink as float32, converting the
+    simulated frames' local rotations from their qpos in one batch, and keeps the rest."""
+
+    def __init__(self, capacity: int, sink: Sink) -> None:
+        self.a = {k: np.zeros((capacity, *shape)) for k, shape in FRAME_SHAPES.items()}
+        self.qpos = np.zeros((capacity, hum.NQ))
+        self.base = 0
+        self.sink = sink
+
+    def at(self, k: slice) -> slice:
+        """Session frames k as rows of the buffers."""
+        return slice(k.start - self.base, k.stop - self.base)
 
     def simulated(self, t: int, s: SimState) -> None:
-        self.qpos[t] = s.qpos
-        self.a["root_pos"][t] = s.qpos[hum.QPOS_ROOT_POS]
-        self.a["joint_pos"][t] = s.body_pos
-        self.a["torque"][t] = s.torque.reshape(23, 3)
-        self.a["grf"][t] = s.foot_force
-        self.a["contact"][t] = s.foot_contact
-        self.a["source"][t] = 0.0
+        i = t - self.base
+        if i >= self.qpos.shape[0]:  # a window longer than the first: room for it
+            more = max(i + 1 - self.qpos.shape[0], self.qpos.shape[0] // 2)
+            self.a = {k: np.concatenate([v, np.zeros((more, *v.shape[1:]))])
+                      for k, v in self.a.items()}
+            self.qpos = np.concatenate([self.qpos, np.zeros((more, hum.NQ))])
+        self.qpos[i] = s.qpos
+        self.a["root_pos"][i] = s.qpos[hum.QPOS_ROOT_POS]
+        self.a["joint_pos"][i] = s.body_pos
+        self.a["torque"][i] = s.torque.reshape(23, 3)
+        self.a["grf"][i] = s.foot_force
+        self.a["contact"][i] = s.foot_contact
+        self.a["source"][i] = 0.0
 
     def recovered(self, k: slice) -> None:
         """Frames k hold the cached estimate (their arrays are written by the caller)."""
-        self.a["source"][k] = 1.0
+        self.a["source"][self.at(k)] = 1.0
 
-    def finish(self) -> dict[str, np.ndarray]:
-        sim = self.a["source"] == 0.0
+    def emit(self, stop: int) -> None:
+        """Frames [base, stop) are final: to the sink; the frames after them move up."""
+        n = stop - self.base
+        if n <= 0:
+            return
+        sim = self.a["source"][:n] == 0.0
         if sim.any():
-            self.a["joint_quat"][sim] = hum.qpos_to_pose(self.qpos[sim])[0]
-        return self.a
+            self.a["joint_quat"][:n][sim] = hum.qpos_to_pose(self.qpos[:n][sim])[0]
+        self.sink(self.base, {k: v[:n].astype(np.float32) for k, v in self.a.items()})
+        for v in (*self.a.values(), self.qpos):
+            v[:-n] = v[n:].copy()
+        self.base = stop
+
+
+class Collect:
+    """A sink that fills whole-session float32 arrays (`arrays`, by name; those it is given
+    of the right shape are filled in place, the others made)."""
+
+    def __init__(self, num_frames: int, arrays: dict[str, np.ndarray] | None = None) -> None:
+        self.a = arrays if arrays is not None else {}
+        for k, shape in FRAME_SHAPES.items():
+            have = self.a.get(k)
+            if have is None or have.shape != (num_frames, *shape) or have.dtype != np.float32:
+                self.a[k] = np.zeros((num_frames, *shape), np.float32)
+
+    def __call__(self, start: int, chunk: dict[str, np.ndarray]) -> None:
+        for k, v in chunk.items():
+            self.a[k][start : start + v.shape[0]] = v
 
 
 class _Driver:
     """The humanoid under one DynamicsNet: the PD base with the policy's hinge residual, or
-    the whole-body QP (with its plan, prepared once) and the policy's task-target residual."""
+    the whole-body QP (with its plan, prepared once per window) and the policy's task-target
+    residual. Frames are session frames; `use` moves it onto the next window's reference."""
 
-    def __init__(self, ref: Reference, net: DynamicsNet, env: HumanoidEnv | None) -> None:
-        self.ref, self.net = ref, net
+    def __init__(self, first: Window, net: DynamicsNet, env: HumanoidEnv | None) -> None:
+        ref = first.ref
+        self.net = net
         self.wbc: WholeBodyController | None = None
         if net.control.wbc:
             self.env = env or HumanoidEnv(ref.height_m, ref.mass_kg, actuation="motor",
@@ -243,10 +286,27 @@ class _Driver:
                                  f"steps at {1.0 / self.env.control_dt:g} Hz")
             self.wbc = WholeBodyController(self.env.model, self.env.data, self.env.spec,
                                            control_dt=self.env.control_dt)
-            self.plan = build_plan(ref)
-            self.wbc.prepare(self.plan)  # the balanced CoM path, once, outside the solves
         else:
             self.env = env or HumanoidEnv(ref.height_m, ref.mass_kg)
+        self.plan: ContactPlan | None = None
+        self.use(first)
+
+    def use(self, win: Window) -> None:
+        """Track window `win` from here on; the humanoid and the controller's contact and
+        foothold history carry on (only the plan-derived paths are rebuilt)."""
+        self.win, self.ref, self.lo = win, win.ref, win.span.lo
+        if self.wbc is None:
+            return
+        plan = build_plan(self.ref)
+        if self.plan is None:
+            self.wbc.prepare(plan)  # the balanced CoM path, once, outside the solves
+        else:  # prepare forgets the contact history (a new plan is a new sequence): kept
+            supported, footholds = self.wbc._supported, self.wbc.footholds
+            held = {k: v for k, v in vars(footholds).items() if k not in ("_plan", "_pins")}
+            self.wbc.prepare(plan)
+            self.wbc._supported = supported
+            vars(footholds).update(held)
+        self.plan = plan
 
     def start(self) -> SimState:
         if self.wbc is None:
@@ -257,19 +317,19 @@ class _Driver:
 
     def step(self, t: int) -> StepResult:
         """One control step reaching frame t."""
-        ref, net, env = self.ref, self.net, self.env
+        ref, net, env, i = self.ref, self.net, self.env, t - self.lo
         if self.wbc is None:
-            obs = env.observation(ref, t)
-            return env.step(env.base_targets(ref, t, net.control) + net.residual(obs))
+            obs = env.observation(ref, i)
+            return env.step(env.base_targets(ref, i, net.control) + net.residual(obs))
         wbc, plan = self.wbc, self.plan
-        r = ZERO_RESIDUAL if net.zero_residual else net.qp_residual(env.observation(ref, t))
-        return env.step_wbc(lambda: wbc.command(plan, t, r))
+        r = ZERO_RESIDUAL if net.zero_residual else net.qp_residual(env.observation(ref, i))
+        return env.step_wbc(lambda: wbc.command(plan, i, r))
 
     def put(self, t: int, qpos: np.ndarray, qvel: np.ndarray, on_floor: bool) -> SimState:
         """The humanoid put at (qpos, qvel) on frame t; the QP's targets re-anchored there."""
         state = self.env.reset(None, qpos=qpos, qvel=qvel, on_floor=on_floor)
         if self.wbc is not None:
-            self.wbc.reset(self.plan, t)
+            self.wbc.reset(self.plan, t - self.lo)
         return state
 
     def stats(self) -> dict[str, np.ndarray]:
@@ -280,37 +340,39 @@ class _Driver:
                 "qp_control_s": np.array(self.wbc.stats.solve_s)}
 
 
-def _place_estimate(rec: _Recorder, ref: Reference, skel: Skeleton, env: HumanoidEnv,
+def _place_estimate(rec: _Recorder, win: Window, skel: Skeleton, env: HumanoidEnv,
                     k: slice, anchor: int) -> None:
     """Frames k become the cached estimate, on the path continuing from frame anchor
     horizontally and standing on the floor (`_floor_offsets`)."""
-    contact = recovery_contact(ref, k)
+    ref, j, r = win.ref, win.local(k), rec.at(k)
+    contact = recovery_contact(ref, j)
     est_root = ref.est_root_pos  # integrated estimate: only its displacements are used
-    root = rec.a["root_pos"][anchor] - est_root[anchor] + est_root[k]
-    pos, glob = skel.fk(ref.local_quat[k], root)
+    a = anchor - win.span.lo
+    root = rec.a["root_pos"][anchor - rec.base] - est_root[a] + est_root[j]
+    pos, glob = skel.fk(ref.local_quat[j], root)
     soles = sole_world(skel, pos, glob)
     dz = _floor_offsets(soles[..., 2] - env.terrain.height_at(soles[..., :2]), contact)
     root[:, 2] += dz
     pos[..., 2] += dz[:, None]
-    rec.a["root_pos"][k] = root
-    rec.a["joint_quat"][k] = ref.local_quat[k]
-    rec.a["joint_pos"][k] = pos
-    rec.a["torque"][k] = 0.0
-    rec.a["grf"][k] = 0.0
-    rec.a["contact"][k] = contact
+    rec.a["root_pos"][r] = root
+    rec.a["joint_quat"][r] = ref.local_quat[j]
+    rec.a["joint_pos"][r] = pos
+    rec.a["torque"][r] = 0.0
+    rec.a["grf"][r] = 0.0
+    rec.a["contact"][r] = contact
     if ref.has_insoles:
-        rec.a["grf"][k, :, 2] = ref.insole_grf[k]
+        rec.a["grf"][r, :, 2] = ref.insole_grf[j]
     else:  # the weight shared by the feet taken to stand
         n = contact.sum(axis=1, keepdims=True)
         weight = ref.mass_kg * 9.81
-        rec.a["grf"][k, :, 2] = np.where(n > 0, contact * weight / np.maximum(n, 1), 0.0)
+        rec.a["grf"][r, :, 2] = np.where(n > 0, contact * weight / np.maximum(n, 1), 0.0)
     rec.recovered(k)
 
 
 def _recovery_state(ref: Reference, root_pos: np.ndarray, t: int
                     ) -> tuple[np.ndarray, np.ndarray]:
-    """(qpos, qvel) after a fall at frame t: the estimate's pose on `root_pos`, its velocity
-    less the contact foot's (the contact foot stays put)."""
+    """(qpos, qvel) after a fall at frame t of `ref`: the estimate's pose on `root_pos`, its
+    velocity less the contact foot's (the contact foot stays put)."""
     qpos = hum.pose_to_qpos(ref.local_quat[t], root_pos)
     qvel = ref.est_qvel[t].copy()
     stance = recovery_contact(ref, slice(t, t + 1))[0] > 0.5
@@ -334,18 +396,40 @@ def _amp(state: SimState) -> dict[str, np.ndarray]:
 
 def rollout(ref: Reference, net: DynamicsNet, cfg: RecoveryConfig | None = None,
             env: HumanoidEnv | None = None, force_fall_at: int | None = None,
-            progress: Callable[[float], None] | None = None) -> dict[str, np.ndarray]:
+            progress: Callable[[float], None] | None = None,
+            layout: list[Span] | None = None) -> dict[str, np.ndarray]:
     """Simulate the whole reference; returns the RESULT arrays (float32) plus `fps`.
 
     `force_fall_at` knocks the humanoid down at that frame (tests of the recovery path);
-    `progress(fraction)` is called about once a simulated second.
+    `progress(fraction)` is called about once a simulated second. `layout` simulates it in
+    those windows (`windows.spans`); by default in one.
     """
-    cfg = cfg or RecoveryConfig()
-    drive = _Driver(ref, net, env)
-    skel = Skeleton(ref.height_m)
     T = ref.num_frames
+    layout = layout or [Span(0, 0, T, T)]
+    sink = Collect(T)
+    out = rollout_windows(reference_windows(ref, layout), T, net, sink, cfg, env,
+                          force_fall_at, progress)
+    return {**sink.a, **out}
+
+
+def rollout_windows(windows: Iterable[Window], num_frames: int, net: DynamicsNet, sink: Sink,
+                    cfg: RecoveryConfig | None = None, env: HumanoidEnv | None = None,
+                    force_fall_at: int | None = None,
+                    progress: Callable[[float], None] | None = None) -> dict[str, np.ndarray]:
+    """Simulate a session of `num_frames` window by window (`windows`, in order, their spans
+    tiling the frames), one humanoid throughout. The RESULT's per-frame arrays go to
+    `sink(first frame, arrays)` as float32 chunks, in order, once final (a recovery rewrites
+    up to a second back); returns `fps` and the controller's statistics."""
+    cfg = cfg or RecoveryConfig()
+    it = iter(windows)
+    win = next(it)
+    ref = win.ref
+    drive = _Driver(win, net, env)
+    skel = Skeleton(ref.height_m)
+    T = num_frames
     N = max(1, int(round(cfg.buffer_s * ref.fps)))
-    rec = _Recorder(T)
+    span = win.span
+    rec = _Recorder(span.stop if span.stop == T else span.stop + N, sink)
     state = drive.start()
     rec.simulated(0, state)
     # AMP inputs of the last WINDOW states; featurised only when the root is low enough for
@@ -353,31 +437,47 @@ def rollout(ref: Reference, net: DynamicsNet, cfg: RecoveryConfig | None = None,
     recent = [_amp(state)] * WINDOW
     settle = max(1, int(round(cfg.settle_s * ref.fps)))
     settle_until = 0  # after a reset, frames before this one with no foot contact: recovered
-    for t in range(1, T):
-        if progress is not None and t % N == 0:
-            progress(t / T)
-        res = drive.step(t)
-        state = res.state
-        if force_fall_at is not None and t == force_fall_at:
-            state = drive.put(t, *_knocked_down(state), on_floor=False)
-        rec.simulated(t, state)
-        recent = [*recent[1:], _amp(state)]
-        if settle_until > t:  # after a reset, until a foot touches down: still recovering
-            if state.foot_contact.any():
-                settle_until = 0
-            else:
-                _place_estimate(rec, ref, skel, drive.env, slice(t, t + 1), t - 1)
+    while True:
+        if span.start < span.stop and span.lo > span.start - min(span.start, N):
+            raise ValueError(f"window {span} keeps fewer than the {N} frames a recovery "
+                             "rewrites before its first")
+        for t in range(max(1, span.start), span.stop):
+            if progress is not None and t % N == 0:
+                progress(t / T)
+            res = drive.step(t)
+            state = res.state
+            if force_fall_at is not None and t == force_fall_at:
+                state = drive.put(t, *_knocked_down(state), on_floor=False)
+            rec.simulated(t, state)
+            recent = [*recent[1:], _amp(state)]
+            if settle_until > t:  # after a reset, until a foot touches down: still recovering
+                if state.foot_contact.any():
+                    settle_until = 0
+                else:
+                    _place_estimate(rec, win, skel, drive.env, slice(t, t + 1), t - 1)
+                    continue
+            fallen = res.unstable or (
+                state.root_height < cfg.min_root_height
+                and net.real_probability(_window(recent)) < cfg.min_disc_prob)
+            if not fallen:
                 continue
-        fallen = res.unstable or (state.root_height < cfg.min_root_height
-                                  and net.real_probability(_window(recent)) < cfg.min_disc_prob)
-        if not fallen:
-            continue
-        s = max(0, t - N)
-        _place_estimate(rec, ref, skel, drive.env, slice(s + 1, t + 1), s)
-        state = drive.put(t, *_recovery_state(ref, rec.a["root_pos"][t], t), on_floor=True)
-        settle_until = t + 1 + settle
-        recent = [_amp(state)] * WINDOW
-    out = {k: v.astype(np.float32) for k, v in rec.finish().items()}
-    out["fps"] = np.array(ref.fps)
+            s = max(0, t - N)
+            _place_estimate(rec, win, skel, drive.env, slice(s + 1, t + 1), s)
+            root = rec.a["root_pos"][t - rec.base]
+            state = drive.put(t, *_recovery_state(win.ref, root, t - span.lo), on_floor=True)
+            settle_until = t + 1 + settle
+            recent = [_amp(state)] * WINDOW
+        win = next(it, None)
+        if win is None:
+            break
+        if win.span.start != span.stop:
+            raise ValueError(f"window {win.span} does not follow {span}")
+        rec.emit(max(rec.base, span.stop - N))  # the frames a recovery can rewrite stay
+        span = win.span
+        drive.use(win)
+    if span.stop != T:
+        raise ValueError(f"the windows end at frame {span.stop}, the session at {T}")
+    rec.emit(T)
+    out = {"fps": np.array(ref.fps)}
     out.update(drive.stats())
     return out

@@ -10,7 +10,13 @@ import torch
 
 from services.kinematics.features import KinematicEstimate, decode, session_features
 from services.kinematics.fusion import fuse_odometry
-from services.kinematics.model import KinematicsNet, stack_outputs
+from services.kinematics.model import (
+    PREVIOUS,
+    STAGE_DIMS,
+    STAGES,
+    KinematicsNet,
+    stack_outputs,
+)
 from services.weights.checkpoint import load_network
 
 DEFAULT_FILE = "kinematics.pt"
@@ -33,10 +39,48 @@ def shipped_model(name: str = DEFAULT_FILE) -> KinematicsNet:
     return load_model(get_settings().weights_dir / name)
 
 
+CHUNK_FRAMES = 3600  # a minute at 60 Hz: what one call of the LSTMs holds in memory
+
+
 @torch.no_grad()
-def run_outputs(model: KinematicsNet, x: np.ndarray) -> np.ndarray:
-    """Whole-sequence inference: features (T, F) → stacked outputs (T, D)."""
-    return stack_outputs(model(torch.from_numpy(x)[None]))[0].numpy()
+def run_outputs(model: KinematicsNet, x: np.ndarray, chunk: int = CHUNK_FRAMES) -> np.ndarray:
+    """Whole-sequence inference: features (T, F) → stacked outputs (T, D) float32.
+
+    The LSTMs run `chunk` frames at a time with their states carried from one chunk to the
+    next, which is the same recurrence as one call over the whole sequence; only one chunk's
+    activations are held at a time."""
+    if chunk < 1:
+        raise ValueError(f"chunk={chunk} must be positive")
+    T = x.shape[0]
+    out = np.empty((T, sum(STAGE_DIMS.values())), dtype=np.float32)
+    states: dict[str, tuple[torch.Tensor, torch.Tensor] | None] = dict.fromkeys(STAGES)
+    for a in range(0, T, chunk):
+        xn = model.normalize(torch.from_numpy(np.ascontiguousarray(x[a : a + chunk]))[None])
+        outs: dict[str, torch.Tensor] = {}
+        for name in STAGES:
+            prev = PREVIOUS[name]
+            inp = xn if prev is None else torch.cat([xn, outs[prev]], dim=-1)
+            outs[name], states[name] = model.stages[name](inp, states[name])
+        out[a : a + chunk] = stack_outputs(outs)[0].numpy()
+    return out
+
+
+def decode_chunked(out: np.ndarray, imu_ori: np.ndarray, height_m: float, fps: float,
+                   chunk: int = CHUNK_FRAMES) -> KinematicEstimate:
+    """`features.decode` a chunk at a time (it is per frame) into preallocated arrays, so
+    its temporaries stay a chunk long."""
+    T = out.shape[0]
+    first = decode(out[:chunk], imu_ori[:chunk], height_m, fps)
+    if chunk >= T:
+        return first
+    names = ("leaf_rel", "joint_rel", "global_quat", "local_quat", "key_vel")
+    full = {n: np.empty((T, *getattr(first, n).shape[1:])) for n in names}
+    for a in range(0, T, chunk):
+        piece = first if a == 0 else decode(out[a : a + chunk], imu_ori[a : a + chunk],
+                                            height_m, fps)
+        for n in names:
+            full[n][a : a + chunk] = getattr(piece, n)
+    return KinematicEstimate(**full, fps=fps)
 
 
 def estimate(session, model: KinematicsNet | None = None,
@@ -49,5 +93,7 @@ def estimate(session, model: KinematicsNet | None = None,
     masked = getattr(model, "mask_insoles", False)
     x = session_features(session, mask_insoles=masked)
     out = run_outputs(model, x)
-    est = decode(out, session.imu_ori, session.meta.subject.height_m, session.fps)
+    del x
+    est = decode_chunked(out, session.imu_ori, session.meta.subject.height_m, session.fps)
+    del out
     return fuse_odometry(est, session, use_insoles=not masked) if odometry else est
