@@ -66,24 +66,32 @@ def _validate(ctx: Context, progress: StageProgress) -> None:
 
 
 def _kinematics(ctx: Context, progress: StageProgress) -> None:
-    from services.body.skeleton import Skeleton
-    from services.kinematics.infer import estimate
+    from services.body.skeleton import KEY_JOINTS, Skeleton
+    from services.kinematics.infer import CHUNK_FRAMES, estimate_stream
+    from services.sensors.odometry import positions
 
     s = ctx.session
-    est = estimate(s)
+    est = estimate_stream(s)
     ctx.kinematics = est
     ctx.metrics["kinematics"] = {"network_filled": est.network_filled, "notes": list(est.notes)}
     skel = Skeleton(s.meta.subject.height_m)
+    T = s.num_frames
     # Without physics the global trajectory is the integrated root velocity (the kinematic
     # baseline); the dynamics stage replaces root_pos, joint_pos and adds torques and GRF.
-    start = np.array([0.0, 0.0, -est.joint_rel[0, :, 2].min() + skel.ankle_height])
-    root = est.integrated_root(start)
-    joint_pos, _ = skel.fk(est.local_quat, root)
+    first = est.frames(slice(0, 1))
+    start = np.array([0.0, 0.0, -first.joint_rel[0, :, 2].min() + skel.ankle_height])
+    root = start[None] + positions(est.key_vel[:, KEY_JOINTS.index(0)], est.fps)
+    quat = np.empty((T, 24, 4), np.float32)
+    joint_pos = np.empty((T, 24, 3), np.float32)
+    for a in range(0, T, CHUNK_FRAMES):  # the pose a chunk at a time
+        k = slice(a, a + CHUNK_FRAMES)
+        local = est.frames(k).local_quat
+        quat[k], joint_pos[k] = local, skel.fk(local, root[k])[0]
     ctx.arrays.update({
         "fps": np.array(s.fps),
         "root_pos": root.astype(np.float32),
-        "joint_quat": est.local_quat.astype(np.float32),
-        "joint_pos": joint_pos.astype(np.float32),
+        "joint_quat": quat,
+        "joint_pos": joint_pos,
         "contact": s.insole_contact.astype(np.float32),
         "source": np.zeros(s.num_frames, np.float32),
         "subject_height_m": np.array(s.meta.subject.height_m),

@@ -259,21 +259,23 @@ class Reference:
         """From KinematicsNet's estimate of a 60 Hz session; truth from its truth_* arrays.
         `mask_insoles`: a reference without insoles (zeroed in the policy's sensor inputs, and
         no insole signals for the balance feedforward or the recovery). `frames` (a slice
-        with step 1) makes the reference of those frames only, its path starting at
-        `root_start` (see the field)."""
+        with step 1): the estimate is of those frames of the session only, and so is the
+        reference, its path starting at `root_start` (see the field)."""
         if abs(float(estimate.fps) - float(session.fps)) > 1e-6 * session.fps:
             raise ValueError(f"estimate at {estimate.fps} Hz, session at {session.fps} Hz")
         k = frames if frames is not None else slice(None)
-        if k.step not in (None, 1):
-            raise ValueError(f"frames={k} must be a slice with step 1")
+        n = len(range(*k.indices(session.num_frames)))
+        if k.step not in (None, 1) or n != estimate.joint_rel.shape[0]:
+            raise ValueError(f"frames={k} must be a slice with step 1 over the estimate's "
+                             f"{estimate.joint_rel.shape[0]} frames (it spans {n})")
         subj = session.meta.subject
         truth = session_truth(session, k) if with_truth else None
         x = sensor_features(session.imu_ori[k], session.imu_acc[k], session.insole_grf[k],
                             session.insole_cop[k], session.insole_contact[k], subj.mass_kg,
                             subj.height_m, mask_insoles)
         return cls(fps=float(estimate.fps), height_m=subj.height_m, mass_kg=subj.mass_kg,
-                   joint_rel=estimate.joint_rel[k], global_quat=estimate.global_quat[k],
-                   local_quat=estimate.local_quat[k], key_vel=estimate.key_vel[k], sensors=x,
+                   joint_rel=estimate.joint_rel, global_quat=estimate.global_quat,
+                   local_quat=estimate.local_quat, key_vel=estimate.key_vel, sensors=x,
                    insole_grf=None if mask_insoles else session.insole_grf[k],
                    insole_cop=None if mask_insoles else session.insole_cop[k],
                    insole_contact=None if mask_insoles else session.insole_contact[k],

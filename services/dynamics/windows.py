@@ -18,7 +18,7 @@ import numpy as np
 
 from services.body.skeleton import KEY_JOINTS, Skeleton
 from services.dynamics.reference import Reference
-from services.kinematics.features import KinematicEstimate
+from services.kinematics.infer import StreamedEstimate
 from services.sensors.odometry import positions
 
 WINDOW_FRAMES = 3600  # a minute at 60 Hz simulated per window
@@ -84,12 +84,12 @@ def reference_windows(ref: Reference, layout: list[Span]) -> Iterator[Window]:
             name=ref.name, root_start=ref.est_root_pos[s.lo]))
 
 
-def session_windows(est: KinematicEstimate, session, layout: list[Span]) -> Iterator[Window]:
-    """Windows of the reference `Reference.from_estimate(est, session, with_truth=False)`
-    would be, built one at a time from the estimate and the session."""
+def session_windows(est: StreamedEstimate, session, layout: list[Span]) -> Iterator[Window]:
+    """Windows of the reference `Reference.from_estimate` of the whole estimate would be
+    (without truth), built one at a time."""
     start = np.array([0.0, 0.0, Skeleton(session.meta.subject.height_m).rest_root_height])
     path = start + positions(est.key_vel[:, ROOT_KEY], est.fps)  # the whole est_root_pos
     for s in layout:
-        yield Window(s, Reference.from_estimate(est, session, with_truth=False,
-                                                frames=slice(s.lo, s.hi),
-                                                root_start=path[s.lo]))
+        k = slice(s.lo, s.hi)
+        yield Window(s, Reference.from_estimate(est.frames(k), session, with_truth=False,
+                                                frames=k, root_start=path[s.lo]))

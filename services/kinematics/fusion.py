@@ -41,7 +41,7 @@ import numpy as np
 from scipy import sparse
 from scipy.sparse.linalg import spsolve
 
-from services.body.skeleton import FOOT_JOINTS
+from services.body.skeleton import FOOT_JOINTS, KEY_JOINTS
 from services.kinematics.features import KinematicEstimate
 from services.sensors.odometry import FootOdometry, positions, session_odometry
 from services.signals import contact_runs
@@ -216,33 +216,40 @@ def fuse_odometry(est: KinematicEstimate, session, use_insoles: bool = True
     """The estimate with its key-joint velocities corrected by the session's foot odometry
     (stillness from the insoles' contact too unless `use_insoles` is false); the estimate
     itself when a foot IMU is synthetic or no region qualifies."""
-    kv = np.asarray(est.key_vel)
+    kv, share, notes = fused_velocities(est.key_vel, est.joint_rel[:, list(FOOT_JOINTS)],
+                                        float(est.fps), session, use_insoles, est.notes)
+    return replace(est, key_vel=kv, network_filled=share, notes=notes)
+
+
+def fused_velocities(key_vel: np.ndarray, ankle_rel: np.ndarray, fps: float, session,
+                     use_insoles: bool = True, notes: tuple[str, ...] = ()
+                     ) -> tuple[np.ndarray, float, tuple[str, ...]]:
+    """`fuse_odometry` on an estimate's key-joint velocities (T, 6, 3) and root-relative
+    ankles (T, 2, 3): (the velocities, the network's share of the path, the notes)."""
+    kv = np.asarray(key_vel)
     if kv.ndim != 3 or kv.shape[2] != 3:
         raise ValueError(f"key_vel has shape {kv.shape}; expected (T, 6, 3)")
     T = kv.shape[0]
     if session.num_frames != T:
         raise ValueError(f"the session has {session.num_frames} frames, the estimate {T}")
-    if abs(float(est.fps) - float(session.fps)) > 1e-6 * float(session.fps):
-        raise ValueError(f"estimate at {est.fps} Hz, session at {session.fps} Hz")
+    if abs(fps - float(session.fps)) > 1e-6 * float(session.fps):
+        raise ValueError(f"estimate at {fps} Hz, session at {session.fps} Hz")
     left, right = session_odometry(session, use_insoles)
     if left is None or right is None:
-        return replace(est, network_filled=1.0, notes=(
-            *est.notes, "walking speed from KinematicsNet alone: a foot IMU is synthetic"))
-    corr = velocity_correction(est.root_vel, est.joint_rel[:, list(FOOT_JOINTS)],
-                               (left, right), float(est.fps))
+        return kv, 1.0, (*notes, "walking speed from KinematicsNet alone: a foot IMU is "
+                                 "synthetic")
+    corr = velocity_correction(kv[:, KEY_JOINTS.index(0)], ankle_rel, (left, right), fps)
     if corr is None:
-        return replace(est, network_filled=1.0, notes=(
-            *est.notes, "walking speed from KinematicsNet alone: no stretch with a stride of "
-                        "each foot for the foot odometry to bound"))
+        return kv, 1.0, (*notes, "walking speed from KinematicsNet alone: no stretch with a "
+                                 "stride of each foot for the foot odometry to bound")
     kv = kv.copy()
     kv[:, :, :2] += corr.velocity[:, None, :]
     covered = corr.covered(T)
     share = network_share(kv[:, 0, :2], covered)
-    notes = est.notes
     if share > 0.0:
         notes = (*notes, f"KinematicsNet's velocity alone filled {100 * share:.1f} % of the "
                          f"path ({int((~covered).sum())} of {T} frames no foot stance bounds)")
-    return replace(est, key_vel=kv, network_filled=share, notes=notes)
+    return kv, share, notes
 
 
 def network_share(root_vel_xy: np.ndarray, covered: np.ndarray) -> float:

@@ -2,14 +2,16 @@
 
 from __future__ import annotations
 
+from dataclasses import dataclass, replace
 from functools import lru_cache
 from pathlib import Path
 
 import numpy as np
 import torch
 
+from services.body.skeleton import FOOT_JOINTS, KEY_JOINTS
 from services.kinematics.features import KinematicEstimate, decode, session_features
-from services.kinematics.fusion import fuse_odometry
+from services.kinematics.fusion import fused_velocities
 from services.kinematics.model import (
     PREVIOUS,
     STAGE_DIMS,
@@ -65,22 +67,48 @@ def run_outputs(model: KinematicsNet, x: np.ndarray, chunk: int = CHUNK_FRAMES) 
     return out
 
 
-def decode_chunked(out: np.ndarray, imu_ori: np.ndarray, height_m: float, fps: float,
-                   chunk: int = CHUNK_FRAMES) -> KinematicEstimate:
-    """`features.decode` a chunk at a time (it is per frame) into preallocated arrays, so
-    its temporaries stay a chunk long."""
-    T = out.shape[0]
-    first = decode(out[:chunk], imu_ori[:chunk], height_m, fps)
-    if chunk >= T:
-        return first
-    names = ("leaf_rel", "joint_rel", "global_quat", "local_quat", "key_vel")
-    full = {n: np.empty((T, *getattr(first, n).shape[1:])) for n in names}
-    for a in range(0, T, chunk):
-        piece = first if a == 0 else decode(out[a : a + chunk], imu_ori[a : a + chunk],
-                                            height_m, fps)
-        for n in names:
-            full[n][a : a + chunk] = getattr(piece, n)
-    return KinematicEstimate(**full, fps=fps)
+@dataclass(frozen=True)
+class StreamedEstimate:
+    """KinematicsNet's estimate of a session held compactly: the network's float32 outputs
+    (T, D), decoded a stretch at a time by `frames`, and the key-joint velocities (T, 6, 3),
+    fused with the foot odometry over the whole session (`fusion.fused_velocities`)."""
+
+    outputs: np.ndarray
+    imu_ori: np.ndarray  # the session's (T, 4, 4), which the decoding's heading frame needs
+    height_m: float
+    fps: float
+    key_vel: np.ndarray
+    network_filled: float | None = None
+    notes: tuple[str, ...] = ()
+
+    @property
+    def num_frames(self) -> int:
+        return int(self.outputs.shape[0])
+
+    def frames(self, k: slice) -> KinematicEstimate:
+        """The estimate of frames k (what `estimate` gives for them)."""
+        est = decode(self.outputs[k], self.imu_ori[k], self.height_m, self.fps)
+        return replace(est, key_vel=self.key_vel[k], network_filled=self.network_filled,
+                       notes=self.notes)
+
+
+def estimate_stream(session, model: KinematicsNet | None = None,
+                    odometry: bool = True) -> StreamedEstimate:
+    """`estimate`, held as a StreamedEstimate (its float64 arrays are never made whole)."""
+    model = model or shipped_model()
+    masked = getattr(model, "mask_insoles", False)
+    out = run_outputs(model, session_features(session, mask_insoles=masked))
+    T, height, fps = out.shape[0], session.meta.subject.height_m, float(session.fps)
+    kv = np.empty((T, len(KEY_JOINTS), 3))
+    ankles = np.empty((T, 2, 3))
+    for a in range(0, T, CHUNK_FRAMES):
+        k = slice(a, a + CHUNK_FRAMES)
+        est = decode(out[k], session.imu_ori[k], height, fps)
+        kv[k], ankles[k] = est.key_vel, est.joint_rel[:, list(FOOT_JOINTS)]
+    share, notes = None, ()
+    if odometry:
+        kv, share, notes = fused_velocities(kv, ankles, fps, session, use_insoles=not masked)
+    return StreamedEstimate(out, session.imu_ori, height, fps, kv, share, notes)
 
 
 def estimate(session, model: KinematicsNet | None = None,
@@ -89,11 +117,4 @@ def estimate(session, model: KinematicsNet | None = None,
     its stride-mean horizontal velocities come from the foot IMUs' zero-velocity-updated
     odometry wherever that is reliable (services.kinematics.fusion; a model that masks the
     insoles gets odometry that does not use them either)."""
-    model = model or shipped_model()
-    masked = getattr(model, "mask_insoles", False)
-    x = session_features(session, mask_insoles=masked)
-    out = run_outputs(model, x)
-    del x
-    est = decode_chunked(out, session.imu_ori, session.meta.subject.height_m, session.fps)
-    del out
-    return fuse_odometry(est, session, use_insoles=not masked) if odometry else est
+    return estimate_stream(session, model, odometry).frames(slice(None))

@@ -52,31 +52,27 @@ def test_the_layout_tiles_the_frames_with_margins() -> None:
 
 
 def test_chunked_kinematics_equals_one_pass() -> None:
-    from services.kinematics.features import NUM_INPUTS, decode
-    from services.kinematics.infer import decode_chunked, run_outputs, shipped_model
+    from services.kinematics.features import NUM_INPUTS
+    from services.kinematics.infer import run_outputs, shipped_model
 
     model = shipped_model()
     rng = np.random.default_rng(0)
     x = rng.normal(0.0, 0.5, (400, NUM_INPUTS)).astype(np.float32)
     whole = run_outputs(model, x, chunk=400)
     assert np.abs(run_outputs(model, x, chunk=97) - whole).max() < 1e-5
-    ori = rng.normal(size=(400, 4, 4))
-    ori /= np.linalg.norm(ori, axis=-1, keepdims=True)
-    a, b = decode(whole, ori, 1.7, 60.0), decode_chunked(whole, ori, 1.7, 60.0, chunk=97)
-    for name in ("leaf_rel", "joint_rel", "global_quat", "local_quat", "key_vel"):
-        assert np.array_equal(getattr(a, name), getattr(b, name)), name
 
 
 def test_session_windows_are_slices_of_the_whole_reference(synth_dir: Path) -> None:
-    from services.kinematics.infer import estimate
+    from services.kinematics.infer import estimate, estimate_stream
     from services.sensors.format import read_session
 
     s = read_session(sorted(synth_dir.glob("seq_*.npz"))[0])
-    est = estimate(s)
-    whole = Reference.from_estimate(est, s, with_truth=False)
-    for w in session_windows(est, s, spans(s.num_frames, 120, 60)):
+    whole = Reference.from_estimate(estimate(s), s, with_truth=False)
+    for w in session_windows(estimate_stream(s), s, spans(s.num_frames, 120, 60)):
         k = slice(w.span.lo, w.span.hi)
         assert np.array_equal(w.ref.joint_rel, whole.joint_rel[k])
+        assert np.array_equal(w.ref.local_quat, whole.local_quat[k])
+        assert np.array_equal(w.ref.key_vel, whole.key_vel[k])
         assert np.array_equal(w.ref.sensors, whole.sensors[k])
         assert np.array_equal(w.ref.insole_grf, whole.insole_grf[k])
         # the window's integrated path continues the whole one's
