@@ -9,6 +9,7 @@ from sqlalchemy.orm import Session
 from services.store.models import RunFrames
 
 CHUNK_FRAMES = 300  # 5 s at 60 Hz
+FLUSH_CHUNKS = 12  # a minute of chunks per flush
 
 
 def layout(arrays: dict[str, np.ndarray]) -> dict[str, list[int]]:
@@ -17,25 +18,32 @@ def layout(arrays: dict[str, np.ndarray]) -> dict[str, list[int]]:
 
 
 def replace_frames(db: Session, run_id: int, arrays: dict[str, np.ndarray],
-                   chunk: int = CHUNK_FRAMES) -> int:
+                   chunk: int = CHUNK_FRAMES, batch: int = FLUSH_CHUNKS) -> int:
     """Store `arrays` as the run's frames, replacing any earlier ones; returns chunk count.
 
     Deleting first (in the caller's transaction) makes a re-delivered run idempotent, and the
-    (run, chunk) unique constraint guarantees no frame is ever stored twice.
+    (run, chunk) unique constraint guarantees no frame is ever stored twice. The chunks are
+    written `batch` at a time, each batch flushed and let go, so a long run's rows are never
+    all in memory at once.
     """
-    if chunk < 1:
-        raise ValueError(f"chunk={chunk} must be positive")
+    if chunk < 1 or batch < 1:
+        raise ValueError(f"chunk={chunk} and batch={batch} must be positive")
     frames = next(iter(arrays.values())).shape[0] if arrays else 0
     db.execute(delete(RunFrames).where(RunFrames.run_id == run_id))
-    rows = []
-    for index, start in enumerate(range(0, frames, chunk)):
-        stop = min(start + chunk, frames)
-        rows.append(RunFrames(run_id=run_id, chunk_index=index, start_frame=start,
-                              num_frames=stop - start,
-                              **{n: a[start:stop].tobytes() for n, a in arrays.items()}))
-    db.add_all(rows)
-    db.flush()
-    return len(rows)
+    starts = range(0, frames, chunk)
+    for first in range(0, len(starts), batch):
+        rows = []
+        for index in range(first, min(first + batch, len(starts))):
+            start = starts[index]
+            stop = min(start + chunk, frames)
+            rows.append(RunFrames(run_id=run_id, chunk_index=index, start_frame=start,
+                                  num_frames=stop - start,
+                                  **{n: a[start:stop].tobytes() for n, a in arrays.items()}))
+        db.add_all(rows)
+        db.flush()
+        for row in rows:
+            db.expunge(row)
+    return len(starts)
 
 
 def read_frames(db: Session, run_id: int, field_layout: dict[str, list[int]], start: int,
