@@ -71,7 +71,7 @@ def _kinematics(ctx: Context, progress: StageProgress) -> None:
     from services.sensors.odometry import positions
 
     s = ctx.session
-    est = estimate_stream(s)
+    est = estimate_stream(s, spill=True)  # the outputs on disk, read back per window
     ctx.kinematics = est
     ctx.metrics["kinematics"] = {"network_filled": est.network_filled, "notes": list(est.notes)}
     skel = Skeleton(s.meta.subject.height_m)

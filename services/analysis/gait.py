@@ -101,7 +101,9 @@ def _check(arrays: Mapping[str, Any]) -> dict[str, np.ndarray]:
                if k not in arrays]
     if missing:
         raise ValueError("gait analysis needs the RESULT arrays " + ", ".join(missing))
-    a = {k: np.asarray(v, dtype=np.float64) for k, v in arrays.items()}
+    # float64 copies of what is used whole; of joint_pos only the ankles are (`_strides`)
+    a = {k: np.asarray(v) if k == "joint_pos" else np.asarray(v, dtype=np.float64)
+         for k, v in arrays.items()}
     fps = float(a["fps"].reshape(-1)[0])
     if not fps > 0:
         raise ValueError(f"fps={fps} must be positive")
@@ -156,7 +158,7 @@ def _steady(root: np.ndarray, fps: float, t0: float, t1: float, speed: float) ->
 def _strides(a: dict[str, np.ndarray], fps: float, ev: dict[str, SideEvents],
              contact: np.ndarray) -> list[Stride]:
     root = a["root_pos"]
-    ankles = a["joint_pos"][:, list(FOOT_JOINTS)]
+    ankles = a["joint_pos"][:, list(FOOT_JOINTS)].astype(np.float64)
     pelvis_heading = np.unwrap(rot.heading_angle(a["joint_quat"][:, 0]))
     out: list[Stride] = []
     T = root.shape[0]

@@ -53,7 +53,7 @@ def steps(a: dict[str, np.ndarray], fps: float, ev: dict[str, SideEvents]
         return []
     u = walk / np.hypot(*walk)
     n = np.array([-u[1], u[0]])
-    ankles = a["joint_pos"][:, list(FOOT_JOINTS)]
+    ankles = np.asarray(a["joint_pos"][:, list(FOOT_JOINTS)], dtype=np.float64)
     heading = np.unwrap(rot.heading_angle(a["joint_quat"][:, 0]))
     ics = sorted((float(t), s) for s, side in enumerate(SIDES)
                  for t in ev[side].initial_contact)

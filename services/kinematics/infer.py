@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import tempfile
 from dataclasses import dataclass, replace
 from functools import lru_cache
 from pathlib import Path
@@ -44,9 +45,43 @@ def shipped_model(name: str = DEFAULT_FILE) -> KinematicsNet:
 CHUNK_FRAMES = 3600  # a minute at 60 Hz: what one call of the LSTMs holds in memory
 
 
+class FrameSpill:
+    """Frames (T, D) float32 in an anonymous temporary file, written and read a stretch at a
+    time by slicing. Reads are plain file reads, not a memory map: the pages stay the file
+    cache's, outside the process's resident memory."""
+
+    def __init__(self, num_frames: int, width: int) -> None:
+        self.shape = (num_frames, width)
+        self.dtype = np.dtype(np.float32)
+        self._file = tempfile.TemporaryFile()  # noqa: SIM115 (removed when it is collected)
+        self._file.truncate(num_frames * width * self.dtype.itemsize)
+
+    def _rows(self, k: slice) -> range:
+        rows = range(*k.indices(self.shape[0]))
+        if rows.step != 1:
+            raise ValueError(f"frames={k} must be a slice with step 1")
+        return rows
+
+    def __setitem__(self, k: slice, value: np.ndarray) -> None:
+        rows = self._rows(k)
+        data = np.ascontiguousarray(value, dtype=self.dtype)
+        if data.shape != (len(rows), self.shape[1]):
+            raise ValueError(f"{data.shape} rows for frames {k} of {self.shape}")
+        self._file.seek(rows.start * self.shape[1] * self.dtype.itemsize)
+        self._file.write(data.tobytes())
+
+    def __getitem__(self, k: slice) -> np.ndarray:
+        rows = self._rows(k)
+        self._file.seek(rows.start * self.shape[1] * self.dtype.itemsize)
+        data = np.fromfile(self._file, self.dtype, count=len(rows) * self.shape[1])
+        return data.reshape(len(rows), self.shape[1])
+
+
 @torch.no_grad()
-def run_outputs(model: KinematicsNet, x: np.ndarray, chunk: int = CHUNK_FRAMES) -> np.ndarray:
-    """Whole-sequence inference: features (T, F) → stacked outputs (T, D) float32.
+def run_outputs(model: KinematicsNet, x: np.ndarray, chunk: int = CHUNK_FRAMES,
+                out: np.ndarray | FrameSpill | None = None) -> np.ndarray | FrameSpill:
+    """Whole-sequence inference: features (T, F) → stacked outputs (T, D) float32, into
+    `out` when given (an array or a FrameSpill of that shape).
 
     The LSTMs run `chunk` frames at a time with their states carried from one chunk to the
     next, which is the same recurrence as one call over the whole sequence; only one chunk's
@@ -54,7 +89,8 @@ def run_outputs(model: KinematicsNet, x: np.ndarray, chunk: int = CHUNK_FRAMES) 
     if chunk < 1:
         raise ValueError(f"chunk={chunk} must be positive")
     T = x.shape[0]
-    out = np.empty((T, sum(STAGE_DIMS.values())), dtype=np.float32)
+    if out is None:
+        out = np.empty((T, sum(STAGE_DIMS.values())), dtype=np.float32)
     states: dict[str, tuple[torch.Tensor, torch.Tensor] | None] = dict.fromkeys(STAGES)
     for a in range(0, T, chunk):
         xn = model.normalize(torch.from_numpy(np.ascontiguousarray(x[a : a + chunk]))[None])
@@ -71,9 +107,10 @@ def run_outputs(model: KinematicsNet, x: np.ndarray, chunk: int = CHUNK_FRAMES) 
 class StreamedEstimate:
     """KinematicsNet's estimate of a session held compactly: the network's float32 outputs
     (T, D), decoded a stretch at a time by `frames`, and the key-joint velocities (T, 6, 3),
-    fused with the foot odometry over the whole session (`fusion.fused_velocities`)."""
+    fused with the foot odometry over the whole session (`fusion.fused_velocities`). The
+    outputs may be a FrameSpill (on disk)."""
 
-    outputs: np.ndarray
+    outputs: np.ndarray | FrameSpill
     imu_ori: np.ndarray  # the session's (T, 4, 4), which the decoding's heading frame needs
     height_m: float
     fps: float
@@ -92,13 +129,16 @@ class StreamedEstimate:
                        notes=self.notes)
 
 
-def estimate_stream(session, model: KinematicsNet | None = None,
-                    odometry: bool = True) -> StreamedEstimate:
-    """`estimate`, held as a StreamedEstimate (its float64 arrays are never made whole)."""
+def estimate_stream(session, model: KinematicsNet | None = None, odometry: bool = True,
+                    spill: bool = False) -> StreamedEstimate:
+    """`estimate`, held as a StreamedEstimate (its float64 arrays are never made whole); with
+    `spill`, the network's outputs are kept in a temporary file (FrameSpill)."""
     model = model or shipped_model()
     masked = getattr(model, "mask_insoles", False)
-    out = run_outputs(model, session_features(session, mask_insoles=masked))
-    T, height, fps = out.shape[0], session.meta.subject.height_m, float(session.fps)
+    T, height, fps = session.num_frames, session.meta.subject.height_m, float(session.fps)
+    width = sum(STAGE_DIMS.values())
+    out = run_outputs(model, session_features(session, mask_insoles=masked),
+                      out=FrameSpill(T, width) if spill else None)
     kv = np.empty((T, len(KEY_JOINTS), 3))
     ankles = np.empty((T, 2, 3))
     for a in range(0, T, CHUNK_FRAMES):

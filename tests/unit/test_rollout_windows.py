@@ -141,3 +141,21 @@ def test_the_sink_gets_each_frame_once_in_order(walk):
     bad = [Window(Span(0, 0, 100, 100), walk), Window(Span(100, 100, T, T), walk)]
     with pytest.raises(ValueError, match="keeps fewer than the 60 frames"):
         rollout_windows(bad, T, net, sink)
+
+
+def test_a_spilled_estimate_is_the_estimate(synth_dir: Path) -> None:
+    from services.kinematics.infer import FrameSpill, estimate_stream
+    from services.sensors.format import read_session
+
+    s = read_session(sorted(synth_dir.glob("seq_*.npz"))[1])
+    held, spilled = estimate_stream(s), estimate_stream(s, spill=True)
+    assert isinstance(spilled.outputs, FrameSpill)
+    assert np.array_equal(spilled.outputs[:], held.outputs)
+    assert np.array_equal(spilled.key_vel, held.key_vel)
+    a, b = held.frames(slice(100, 250)), spilled.frames(slice(100, 250))
+    assert np.array_equal(a.local_quat, b.local_quat) and np.array_equal(a.joint_rel, b.joint_rel)
+    spill = FrameSpill(10, 3)
+    spill[2:5] = np.ones((3, 3))
+    assert spill[0:6].sum() == 9.0 and spill[4:4].shape == (0, 3)
+    with pytest.raises(ValueError, match="rows for frames"):
+        spill[0:2] = np.ones((3, 3))
