@@ -58,9 +58,9 @@ class PipelineResult:
 def _validate(ctx: Context, progress: StageProgress) -> None:
     from services.sensors.format import load_session
 
-    ctx.session = load_session(ctx.session_path)
+    # the stages never use a truth the session carries (it is frames long): left unread
+    ctx.session = load_session(ctx.session_path, truth=False)
     s = ctx.session
-    s.truth.clear()  # the stages never use a truth the session carries; it is frames long
     ctx.metrics["session"] = {"frames": s.num_frames, "fps": s.fps,
                               "duration_s": round(s.duration, 3)}
 

@@ -75,7 +75,7 @@ def _parse_meta(text: str, raw: Raw) -> None:
     raw.meta = meta
 
 
-def _read_npz(path: Path) -> Raw:
+def _read_npz(path: Path, truth: bool = True) -> Raw:
     raw = Raw()
     raw.problems = npz_problems(path)  # sizes and types, before anything is decompressed
     if raw.problems:
@@ -91,6 +91,8 @@ def _read_npz(path: Path) -> Raw:
         return raw
     with loaded as z:
         for name in z.files:
+            if not truth and name.startswith("truth_"):
+                continue  # never decompressed
             try:
                 arr = z[name]
             except (ValueError, OSError, zipfile.BadZipFile) as e:
@@ -225,7 +227,9 @@ def _columns_to_arrays(header: list[str], data: np.ndarray, raw: Raw) -> None:
         )
 
 
-def read_raw(path: str | Path) -> Raw:
+def read_raw(path: str | Path, truth: bool = True) -> Raw:
+    """The arrays and metadata of a session file as they are, with the problems found; without
+    `truth`, a .npz's truth_* arrays are left unread (CSV carries none)."""
     path = Path(path)
     suffix = path.suffix.lower()
     if suffix not in SUFFIXES:
@@ -240,6 +244,6 @@ def read_raw(path: str | Path) -> Raw:
         raw = Raw()
         raw.add("file", f"{path} does not exist or is not a file")
         return raw
-    return _read_npz(path) if suffix == ".npz" else _read_csv(path)
+    return _read_npz(path, truth) if suffix == ".npz" else _read_csv(path)
 
 

@@ -222,19 +222,19 @@ def read_session(path: str | Path) -> Session:
         raise SessionInvalid([Problem(field="file", problem=str(e))]) from None
 
 
-def load_session(path: str | Path, fps: float | None = None) -> Session:
+def load_session(path: str | Path, fps: float | None = None, truth: bool = True) -> Session:
     """Ingest a session file: validate, derive, normalise and resample it.
 
     Raises SessionInvalid listing every problem. Missing `insole_grf` / `insole_cop` come from
     raw pressure cells; missing `insole_contact` from vGRF (`insole.derive_contact`, with the
     subject's body weight). Quaternions are normalised; the result is resampled to `fps`
-    (default: settings.fps, 60 Hz).
+    (default: settings.fps, 60 Hz). Without `truth` any truth_* arrays are not read.
     """
     if fps is None:
         from services.settings import get_settings
 
         fps = get_settings().fps
-    raw = read_raw(path)
+    raw = read_raw(path, truth=truth)
     problems = _all_problems(raw)
     if problems:
         raise SessionInvalid(problems)

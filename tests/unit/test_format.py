@@ -349,3 +349,12 @@ def test_foreign_archive_member_reported_with_the_rest(tmp_path: Path) -> None:
         z.writestr("notes.txt", "hello")
     fields = {p.field for p in load_and_validate(path)}
     assert {"notes.txt", "imu_ori", "imu_acc", "meta.subject", "time"} <= fields
+
+
+def test_a_session_loads_without_its_truth_when_asked(synth_dir):
+    from services.sensors.format import load_session
+
+    path = sorted(synth_dir.glob("seq_*.npz"))[0]
+    with_truth, without = load_session(path), load_session(path, truth=False)
+    assert with_truth.truth and not without.truth
+    assert np.array_equal(with_truth.imu_acc, without.imu_acc)
