@@ -14,6 +14,11 @@ it stands on the floor on its contact frames, `_floor_offsets`) and marked `sour
 (recovered); simulated frames are 0.
 During recovered frames torques are zero and the GRF and contact are the insoles' (without
 insoles, `recovery_contact`: the feet the estimate holds still share the body weight).
+
+A long session runs in windows (`rollout_windows`, windows.py): one humanoid and one
+controller throughout, the reference and the QP's plan rebuilt per window, and the result
+handed out in chunks once final (a recovery rewrites up to a second back, so that much is
+held over into the next window). `rollout` is the single-window case of a whole reference.
 """
 
 from __future__ import annotations
