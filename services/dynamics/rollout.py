@@ -44,7 +44,6 @@ from services.dynamics.wbc_config import ACTION_DIM, ZERO_RESIDUAL, WbcResidual
 from services.dynamics.wbc_env import QP_BOUNDS, ResidualBounds, qp_start_state
 from services.dynamics.windows import Span, Window, reference_windows
 from services.motion.soles import sole_world
-from services.result import FRAME_FIELDS
 
 ROOT_KEY = KEY_JOINTS.index(0)
 FOOT_KEYS = (KEY_JOINTS.index(FOOT_JOINTS[0]), KEY_JOINTS.index(FOOT_JOINTS[1]))
@@ -204,9 +203,9 @@ def _window(inputs: list[dict[str, np.ndarray]]) -> np.ndarray:
     return frame_features(**batch).reshape(-1)
 
 
-# the trailing shape of each of the RESULT's per-frame arrays (services.result.FRAME_FIELDS)
-FRAME_SHAPES = dict(zip(FRAME_FIELDS, [(3,), (24, 4), (24, 3), (23, 3), (2, 3), (2,), ()],
-                        strict=True))
+# the RESULT's per-frame arrays (services.result.FRAME_FIELDS) and their trailing shapes
+FRAME_SHAPES = {"root_pos": (3,), "joint_quat": (24, 4), "joint_pos": (24, 3),
+                "torque": (23, 3), "grf": (2, 3), "contact": (2,), "source": ()}
 Sink = Callable[[int, dict[str, np.ndarray]], None]
 
 

@@ -41,6 +41,12 @@ def walk() -> Reference:
     return Reference.from_motion(generate_motion(11, 8.0), name="walk")
 
 
+def test_the_recorder_keeps_the_result_contract() -> None:
+    from services.dynamics.rollout import FRAME_SHAPES
+
+    assert tuple(FRAME_SHAPES) == FRAME_FIELDS
+
+
 def test_the_layout_tiles_the_frames_with_margins() -> None:
     lay = spans(950, 300, 60)  # the 50-frame remainder, under the margin, joins the last
     assert [(s.start, s.stop) for s in lay] == [(0, 300), (300, 600), (600, 950)]
