@@ -45,6 +45,11 @@ def bench_process(
                    f"{row['load_average_before']:5.1f}")
         stages = ", ".join(f"{k} {v:.1f} s" for k, v in row["stages_s"].items())
         typer.echo(f"           stages: {stages}")
+    sm = r["summary"]
+    typer.echo(f"  longest session's peak RSS: {sm['peak_rss_longest_mib']:.0f} MiB, "
+               f"{sm['peak_rss_longest_vs_shortest']:.2f}× the shortest's; time per input "
+               f"minute within ±{sm['cpu_s_per_min_spread_pct']:.1f} % of the median (CPU), "
+               f"±{sm['pipeline_s_per_min_spread_pct']:.1f} % (pipeline wall)")
 
 
 def bench_scale(

@@ -11,6 +11,7 @@ from __future__ import annotations
 import json
 import os
 import signal
+import statistics
 import subprocess
 import sys
 import threading
@@ -77,7 +78,27 @@ def bench(minutes: list[float], work: Path, timeout_s: float = 3600.0) -> dict[s
         r["peak_rss_vs_first"] = round(r["peak_rss_mib"] / first["peak_rss_mib"], 3)
         r["pipeline_s_per_min_vs_first"] = round(
             r["pipeline_s_per_input_min"] / first["pipeline_s_per_input_min"], 3)
-    return {"cpus": os.cpu_count(), "rows": rows}
+        r["cpu_s_per_min_vs_first"] = round(
+            r["cpu_s_per_input_min"] / first["cpu_s_per_input_min"], 3)
+    return {"cpus": os.cpu_count(), "rows": rows, "summary": _summary(rows)}
+
+
+def _summary(rows: list[dict[str, Any]]) -> dict[str, float]:
+    """The figures the acceptance reads: the longest session's peak RSS against the
+    shortest's, and how far each time per input minute strays from its median (%)."""
+    longest = max(rows, key=lambda r: r["minutes"])
+    shortest = min(rows, key=lambda r: r["minutes"])
+
+    def spread(key: str) -> float:
+        values = [r[key] for r in rows]
+        mid = statistics.median(values)
+        return round(100.0 * max(abs(v - mid) for v in values) / mid, 1)
+
+    return {"peak_rss_longest_vs_shortest": round(
+                longest["peak_rss_mib"] / shortest["peak_rss_mib"], 3),
+            "peak_rss_longest_mib": longest["peak_rss_mib"],
+            "cpu_s_per_min_spread_pct": spread("cpu_s_per_input_min"),
+            "pipeline_s_per_min_spread_pct": spread("pipeline_s_per_input_min")}
 
 
 def _child(session: Path, result: Path, report: Path) -> None:

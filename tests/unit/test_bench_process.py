@@ -31,3 +31,16 @@ def test_bad_lengths_and_a_failing_child_are_named(tmp_path: Path) -> None:
     bad.write_bytes(b"not a session")
     with pytest.raises(RuntimeError, match="bad.npz failed"):
         run_child(bad, tmp_path / "r.npz", tmp_path / "r.json", timeout_s=120)
+
+
+def test_the_summary_reads_the_acceptance_figures() -> None:
+    from services.cli.bench_process import _summary
+
+    rows = [{"minutes": m, "peak_rss_mib": rss, "cpu_s_per_input_min": cpu,
+             "pipeline_s_per_input_min": wall}
+            for m, rss, cpu, wall in ((1, 500.0, 10.0, 20.0), (10, 520.0, 11.0, 19.0),
+                                      (30, 550.0, 9.0, 24.0))]
+    sm = _summary(rows)
+    assert sm["peak_rss_longest_vs_shortest"] == 1.1 and sm["peak_rss_longest_mib"] == 550.0
+    assert sm["cpu_s_per_min_spread_pct"] == 10.0  # median 10: 9 and 11 are 10 % off
+    assert sm["pipeline_s_per_min_spread_pct"] == 20.0  # median 20: 24 is 20 % off
