@@ -148,16 +148,22 @@ def hinge_axes(local_quat: np.ndarray) -> np.ndarray:
     return np.stack([ex, ey, ez], axis=-1)
 
 
-def moment_vectors(torque: np.ndarray, local_quat: np.ndarray) -> np.ndarray:
+def moment_vectors(torque: np.ndarray, local_quat: np.ndarray,
+                   joints: list[int] | None = None) -> np.ndarray:
     """Joint moment vectors (T, 23, 3), N·m, in each distal body's frame, from the hinge
-    torques (T, 23, 3) of joints 1…23 (x, y, z hinges): τ_k = M · axis_k."""
+    torques (T, 23, 3) of joints 1…23 (x, y, z hinges): τ_k = M · axis_k. With `joints`
+    (SMPL indices 1…23), those joints' only (T, len(joints), 3), in that order."""
     tau = np.asarray(torque, dtype=np.float64)
     q = _check_local(local_quat)
     if tau.shape != (q.shape[0], NUM_JOINTS - 1, 3):
         raise ValueError(f"torque has shape {tau.shape}; expected ({q.shape[0]}, "
                          f"{NUM_JOINTS - 1}, 3) hinge torques of joints 1…23")
-    local = q[:, 1:]
-    axes = hinge_axes(local)  # (T, 23, 3, 3), columns = axes in the parent frame
+    rows = list(range(1, NUM_JOINTS)) if joints is None else list(joints)
+    if any(not 1 <= j < NUM_JOINTS for j in rows):
+        raise ValueError(f"joints {rows} must be SMPL indices 1…{NUM_JOINTS - 1}")
+    local = q[:, rows]
+    tau = tau[:, [j - 1 for j in rows]]
+    axes = hinge_axes(local)  # (T, n, 3, 3), columns = axes in the parent frame
     m_parent = np.linalg.solve(np.swapaxes(axes, -1, -2), tau[..., None])[..., 0]
     return rot.quat_apply(rot.quat_conj(local), m_parent)
 
@@ -168,11 +174,12 @@ def joint_moments(torque: np.ndarray, local_quat: np.ndarray,
     order (sagittal, frontal, transverse)."""
     if not mass_kg > 0:
         raise ValueError(f"mass_kg={mass_kg} must be positive for moments per kg")
-    m = moment_vectors(torque, local_quat)
-    out: dict[str, dict[str, np.ndarray]] = {}
-    for joint in JOINTS:
-        out[joint] = {}
-        for s, side in enumerate(SIDES):
-            v = m[:, JOINT_BODY[(joint, side)] - 1][:, list(_MOMENT_AXES)]
-            out[joint][side] = v * np.array(_MOMENT_SIGN[joint][s], dtype=float) / mass_kg
+    keys = [(joint, side) for joint in JOINTS for side in SIDES]
+    # the six joints' moments only (a long session's 23 would be hundreds of MB)
+    m = moment_vectors(torque, local_quat, [JOINT_BODY[k] for k in keys])
+    out: dict[str, dict[str, np.ndarray]] = {joint: {} for joint in JOINTS}
+    for i, (joint, side) in enumerate(keys):
+        s = SIDES.index(side)
+        v = m[:, i][:, list(_MOMENT_AXES)]
+        out[joint][side] = v * np.array(_MOMENT_SIGN[joint][s], dtype=float) / mass_kg
     return out

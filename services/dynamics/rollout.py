@@ -312,6 +312,10 @@ class _Driver:
             vars(footholds).update(held)
         self.plan = plan
 
+    def release(self) -> None:
+        """Let go of the window's reference (until `use` gives the next)."""
+        del self.win, self.ref
+
     def start(self) -> SimState:
         if self.wbc is None:
             return self.env.reset(self.ref, 0)
@@ -471,6 +475,10 @@ def rollout_windows(windows: Iterable[Window], num_frames: int, net: DynamicsNet
             state = drive.put(t, *_recovery_state(win.ref, root, t - span.lo), on_floor=True)
             settle_until = t + 1 + settle
             recent = [_amp(state)] * WINDOW
+        # the next window's reference holds the frames a recovery can still rewrite: this
+        # window's is let go before that one is built
+        del win
+        drive.release()
         win = next(it, None)
         if win is None:
             break
