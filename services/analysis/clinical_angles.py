@@ -99,7 +99,9 @@ def yxz_to_quat(angles: np.ndarray) -> np.ndarray:
 
 
 def _check_local(local_quat: np.ndarray) -> np.ndarray:
-    q = np.asarray(local_quat, dtype=np.float64)
+    """The rotations as an array, dtype kept: the joints used are converted to float64 where
+    they are used (a long session's whole float64 copy would be hundreds of MB)."""
+    q = np.asarray(local_quat)
     if q.ndim != 3 or q.shape[1:] != (NUM_JOINTS, 4):
         raise ValueError(f"joint_quat has shape {q.shape}; expected (T, {NUM_JOINTS}, 4)")
     return q
@@ -153,7 +155,7 @@ def moment_vectors(torque: np.ndarray, local_quat: np.ndarray,
     """Joint moment vectors (T, 23, 3), N·m, in each distal body's frame, from the hinge
     torques (T, 23, 3) of joints 1…23 (x, y, z hinges): τ_k = M · axis_k. With `joints`
     (SMPL indices 1…23), those joints' only (T, len(joints), 3), in that order."""
-    tau = np.asarray(torque, dtype=np.float64)
+    tau = np.asarray(torque)
     q = _check_local(local_quat)
     if tau.shape != (q.shape[0], NUM_JOINTS - 1, 3):
         raise ValueError(f"torque has shape {tau.shape}; expected ({q.shape[0]}, "
@@ -161,8 +163,8 @@ def moment_vectors(torque: np.ndarray, local_quat: np.ndarray,
     rows = list(range(1, NUM_JOINTS)) if joints is None else list(joints)
     if any(not 1 <= j < NUM_JOINTS for j in rows):
         raise ValueError(f"joints {rows} must be SMPL indices 1…{NUM_JOINTS - 1}")
-    local = q[:, rows]
-    tau = tau[:, [j - 1 for j in rows]]
+    local = np.asarray(q[:, rows], dtype=np.float64)
+    tau = np.asarray(tau[:, [j - 1 for j in rows]], dtype=np.float64)
     axes = hinge_axes(local)  # (T, n, 3, 3), columns = axes in the parent frame
     m_parent = np.linalg.solve(np.swapaxes(axes, -1, -2), tau[..., None])[..., 0]
     return rot.quat_apply(rot.quat_conj(local), m_parent)
@@ -174,12 +176,12 @@ def joint_moments(torque: np.ndarray, local_quat: np.ndarray,
     order (sagittal, frontal, transverse)."""
     if not mass_kg > 0:
         raise ValueError(f"mass_kg={mass_kg} must be positive for moments per kg")
-    keys = [(joint, side) for joint in JOINTS for side in SIDES]
-    # the six joints' moments only (a long session's 23 would be hundreds of MB)
-    m = moment_vectors(torque, local_quat, [JOINT_BODY[k] for k in keys])
-    out: dict[str, dict[str, np.ndarray]] = {joint: {} for joint in JOINTS}
-    for i, (joint, side) in enumerate(keys):
-        s = SIDES.index(side)
-        v = m[:, i][:, list(_MOMENT_AXES)]
-        out[joint][side] = v * np.array(_MOMENT_SIGN[joint][s], dtype=float) / mass_kg
+    out: dict[str, dict[str, np.ndarray]] = {}
+    for joint in JOINTS:
+        out[joint] = {}
+        for s, side in enumerate(SIDES):
+            # one joint at a time (a long session's 23 at once would be hundreds of MB)
+            v = moment_vectors(torque, local_quat, [JOINT_BODY[(joint, side)]])[:, 0]
+            v = v[:, list(_MOMENT_AXES)]
+            out[joint][side] = v * np.array(_MOMENT_SIGN[joint][s], dtype=float) / mass_kg
     return out

@@ -96,13 +96,17 @@ def estimate_height_m(joint_pos: np.ndarray) -> float:
     return float(np.nanmedian(ratios) * TEMPLATE_HEIGHT_M)
 
 
+_CONVERTED_WHERE_USED = ("joint_pos", "joint_quat", "torque")
+
+
 def _check(arrays: Mapping[str, Any]) -> dict[str, np.ndarray]:
     missing = [k for k in ("fps", "root_pos", "joint_quat", "joint_pos", "contact")
                if k not in arrays]
     if missing:
         raise ValueError("gait analysis needs the RESULT arrays " + ", ".join(missing))
-    # float64 copies of what is used whole; of joint_pos only the ankles are (`_strides`)
-    a = {k: np.asarray(v) if k == "joint_pos" else np.asarray(v, dtype=np.float64)
+    # float64 copies of the small arrays; the pose and torques are converted where used, for
+    # the joints used (whole float64 copies of a long session's would be hundreds of MB)
+    a = {k: np.asarray(v) if k in _CONVERTED_WHERE_USED else np.asarray(v, dtype=np.float64)
          for k, v in arrays.items()}
     fps = float(a["fps"].reshape(-1)[0])
     if not fps > 0:
@@ -159,7 +163,7 @@ def _strides(a: dict[str, np.ndarray], fps: float, ev: dict[str, SideEvents],
              contact: np.ndarray) -> list[Stride]:
     root = a["root_pos"]
     ankles = a["joint_pos"][:, list(FOOT_JOINTS)].astype(np.float64)
-    pelvis_heading = np.unwrap(rot.heading_angle(a["joint_quat"][:, 0]))
+    pelvis_heading = np.unwrap(rot.heading_angle(a["joint_quat"][:, 0].astype(np.float64)))
     out: list[Stride] = []
     T = root.shape[0]
     for s, side in enumerate(SIDES):

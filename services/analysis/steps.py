@@ -54,7 +54,7 @@ def steps(a: dict[str, np.ndarray], fps: float, ev: dict[str, SideEvents]
     u = walk / np.hypot(*walk)
     n = np.array([-u[1], u[0]])
     ankles = np.asarray(a["joint_pos"][:, list(FOOT_JOINTS)], dtype=np.float64)
-    heading = np.unwrap(rot.heading_angle(a["joint_quat"][:, 0]))
+    heading = np.unwrap(rot.heading_angle(a["joint_quat"][:, 0].astype(np.float64)))
     ics = sorted((float(t), s) for s, side in enumerate(SIDES)
                  for t in ev[side].initial_contact)
     out = []
