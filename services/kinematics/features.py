@@ -65,12 +65,24 @@ def sensor_features(imu_ori: np.ndarray, imu_acc: np.ndarray, insole_grf: np.nda
     return x.astype(np.float32)
 
 
-def session_features(session, mask_insoles: bool = False) -> np.ndarray:
-    """Network input for a services.sensors.format.Session."""
+def session_features(session, mask_insoles: bool = False, chunk: int | None = None
+                     ) -> np.ndarray:
+    """Network input for a services.sensors.format.Session; with `chunk`, computed that many
+    frames at a time (the features are per frame; this bounds the float64 temporaries)."""
     subj = session.meta.subject
-    return sensor_features(session.imu_ori, session.imu_acc, session.insole_grf,
-                           session.insole_cop, session.insole_contact, subj.mass_kg,
-                           subj.height_m, mask_insoles)
+
+    def part(k: slice) -> np.ndarray:
+        return sensor_features(session.imu_ori[k], session.imu_acc[k], session.insole_grf[k],
+                               session.insole_cop[k], session.insole_contact[k], subj.mass_kg,
+                               subj.height_m, mask_insoles)
+
+    T = session.num_frames
+    if chunk is None or chunk >= T:
+        return part(slice(None))
+    x = np.empty((T, NUM_INPUTS), np.float32)
+    for a in range(0, T, chunk):
+        x[a : a + chunk] = part(slice(a, a + chunk))
+    return x
 
 
 def velocities(pos: np.ndarray, fps: float) -> np.ndarray:

@@ -137,7 +137,7 @@ def estimate_stream(session, model: KinematicsNet | None = None, odometry: bool 
     masked = getattr(model, "mask_insoles", False)
     T, height, fps = session.num_frames, session.meta.subject.height_m, float(session.fps)
     width = sum(STAGE_DIMS.values())
-    out = run_outputs(model, session_features(session, mask_insoles=masked),
+    out = run_outputs(model, session_features(session, masked, chunk=CHUNK_FRAMES),
                       out=FrameSpill(T, width) if spill else None)
     kv = np.empty((T, len(KEY_JOINTS), 3))
     ankles = np.empty((T, 2, 3))

@@ -68,6 +68,15 @@ def test_chunked_kinematics_equals_one_pass() -> None:
     assert np.abs(run_outputs(model, x, chunk=97) - whole).max() < 1e-5
 
 
+def test_features_in_chunks_are_the_features(synth_dir: Path) -> None:
+    from services.kinematics.features import session_features
+    from services.sensors.format import read_session
+
+    s = read_session(sorted(synth_dir.glob("seq_*.npz"))[2])
+    for masked in (False, True):
+        assert np.array_equal(session_features(s, masked, chunk=77), session_features(s, masked))
+
+
 def test_session_windows_are_slices_of_the_whole_reference(synth_dir: Path) -> None:
     from services.kinematics.infer import estimate, estimate_stream
     from services.sensors.format import read_session
