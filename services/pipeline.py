@@ -58,31 +58,40 @@ class PipelineResult:
 def _validate(ctx: Context, progress: StageProgress) -> None:
     from services.sensors.format import load_session
 
-    ctx.session = load_session(ctx.session_path)
+    # the stages never use a truth the session carries (it is frames long): left unread
+    ctx.session = load_session(ctx.session_path, truth=False)
     s = ctx.session
     ctx.metrics["session"] = {"frames": s.num_frames, "fps": s.fps,
                               "duration_s": round(s.duration, 3)}
 
 
 def _kinematics(ctx: Context, progress: StageProgress) -> None:
-    from services.body.skeleton import Skeleton
-    from services.kinematics.infer import estimate
+    from services.body.skeleton import KEY_JOINTS, Skeleton
+    from services.kinematics.infer import CHUNK_FRAMES, estimate_stream
+    from services.sensors.odometry import positions
 
     s = ctx.session
-    est = estimate(s)
+    est = estimate_stream(s, spill=True)  # the outputs on disk, read back per window
     ctx.kinematics = est
     ctx.metrics["kinematics"] = {"network_filled": est.network_filled, "notes": list(est.notes)}
     skel = Skeleton(s.meta.subject.height_m)
+    T = s.num_frames
     # Without physics the global trajectory is the integrated root velocity (the kinematic
     # baseline); the dynamics stage replaces root_pos, joint_pos and adds torques and GRF.
-    start = np.array([0.0, 0.0, -est.joint_rel[0, :, 2].min() + skel.ankle_height])
-    root = est.integrated_root(start)
-    joint_pos, _ = skel.fk(est.local_quat, root)
+    first = est.frames(slice(0, 1))
+    start = np.array([0.0, 0.0, -first.joint_rel[0, :, 2].min() + skel.ankle_height])
+    root = start[None] + positions(est.key_vel[:, KEY_JOINTS.index(0)], est.fps)
+    quat = np.empty((T, 24, 4), np.float32)
+    joint_pos = np.empty((T, 24, 3), np.float32)
+    for a in range(0, T, CHUNK_FRAMES):  # the pose a chunk at a time
+        k = slice(a, a + CHUNK_FRAMES)
+        local = est.frames(k).local_quat
+        quat[k], joint_pos[k] = local, skel.fk(local, root[k])[0]
     ctx.arrays.update({
         "fps": np.array(s.fps),
         "root_pos": root.astype(np.float32),
-        "joint_quat": est.local_quat.astype(np.float32),
-        "joint_pos": joint_pos.astype(np.float32),
+        "joint_quat": quat,
+        "joint_pos": joint_pos,
         "contact": s.insole_contact.astype(np.float32),
         "source": np.zeros(s.num_frames, np.float32),
         "subject_height_m": np.array(s.meta.subject.height_m),
@@ -91,15 +100,19 @@ def _kinematics(ctx: Context, progress: StageProgress) -> None:
 
 
 def _dynamics(ctx: Context, progress: StageProgress) -> None:
-    from services.dynamics.reference import Reference
-    from services.dynamics.rollout import rollout, shipped_dynamics
-
-    ref = Reference.from_estimate(ctx.kinematics, ctx.session, with_truth=False)
-    out = rollout(ref, shipped_dynamics(), progress=progress)
-    ctx.arrays.update(out)
-    src = out["source"]
     from services.analysis.gait import recovered_stretches
+    from services.dynamics.rollout import Collect, rollout_windows, shipped_dynamics
+    from services.dynamics.windows import session_windows, spans
 
+    T = ctx.session.num_frames
+    # a window of the reference at a time; the simulated frames overwrite the kinematic
+    # baseline's arrays in place as they are final
+    windows = session_windows(ctx.kinematics, ctx.session, spans(T))
+    sink = Collect(T, ctx.arrays)
+    out = rollout_windows(windows, T, shipped_dynamics(), sink, progress=progress)
+    ctx.kinematics = None  # the estimate is frames long; nothing after this stage needs it
+    ctx.arrays.update(out)
+    src = ctx.arrays["source"]
     # recoveries: stretches of recovered frames (falls within a second of each other share one)
     ctx.metrics["dynamics"] = {"frames_simulated_pct": round(100 * float((src == 0).mean()), 2),
                                "recoveries": recovered_stretches(src)}
