@@ -302,14 +302,8 @@ class _Driver:
         if self.wbc is None:
             return
         plan = build_plan(self.ref)
-        if self.plan is None:
-            self.wbc.prepare(plan)  # the balanced CoM path, once, outside the solves
-        else:  # prepare forgets the contact history (a new plan is a new sequence): kept
-            supported, footholds = self.wbc._supported, self.wbc.footholds
-            held = {k: v for k, v in vars(footholds).items() if k not in ("_plan", "_pins")}
-            self.wbc.prepare(plan)
-            self.wbc._supported = supported
-            vars(footholds).update(held)
+        # the balanced CoM path, once per window, outside the solves
+        self.wbc.prepare(plan, keep_history=self.plan is not None)
         self.plan = plan
 
     def release(self) -> None:

@@ -293,11 +293,13 @@ class WholeBodyController:
             root = plan.root_pos[t, :2] + self._root_shift[t, :2]
             self.footholds.start_at(self.d.qpos[0:2] - root)
 
-    def prepare(self, plan: ContactPlan) -> None:
+    def prepare(self, plan: ContactPlan, keep_history: bool = False) -> None:
         """The plan's centre-of-mass path (mj_comPos of each frame's pose on its root path,
         on a scratch MjData) made balanceable (com_path.feasible_com), and the horizontal
-        shift of the root path that goes with it. A new plan starts with no contact history."""
-        if self._plan is not None and plan is not self._plan:
+        shift of the root path that goes with it. A new plan starts with no contact history,
+        unless `keep_history` (the next window of one session: the feet stand where they
+        stood)."""
+        if self._plan is not None and plan is not self._plan and not keep_history:
             self.reset()
         scratch = mujoco.MjData(self.m)
         com = np.empty((plan.num_frames, 3))
