@@ -113,8 +113,25 @@ def test_calibrated_back_to_the_v1_session(seed, model):
                                                          "right_foot"))
     s.truth = v1.truth
     got, want = score_session(s, model), score_session(v1, model)
-    for k in ("lp_mpjpe_mm", "fp_mpjpe_mm", "mpjre_deg", "kv_err_mps"):
+    for k in SCORES:
         assert got[k] <= CALIBRATED_RATIO * want[k], (k, got[k], want[k])
+
+
+def test_filter_orientations_are_at_their_timestamps():
+    """A forearm-like swing (±2.5 rad/s, 1 Hz) sampled at 100 Hz: the filter's orientation at
+    each sample is the true one at its timestamp, not half a sample ahead (0.7° here)."""
+    from services.sensors.devices.calibrate import _orientation
+    from services.sensors.devices.raw import ImuStream
+
+    t = np.arange(0.0, 20.0, 0.01)
+    w, amp = 2 * np.pi, 2.5
+    angle = amp / w * (1 - np.cos(w * t))  # about x, from the identity
+    q = rot.axis_angle_to_quat(np.stack([angle, 0 * t, 0 * t], 1))
+    gyro = np.stack([amp * np.sin(w * t), 0 * t, 0 * t], 1)
+    acc = rot.quat_apply(rot.quat_conj(q), np.broadcast_to([0.0, 0.0, 9.81], (len(t), 3)))
+    got = _orientation(ImuStream(time=t, acc=acc, gyro=gyro, source="swing"))
+    err = np.degrees(rot.quat_geodesic(got, q))[len(t) // 2:]  # after the filter settles
+    assert err.max() < 0.2, err.max()
 
 
 def test_the_acceleration_band_is_the_training_datas_at_any_device_rate():

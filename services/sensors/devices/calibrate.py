@@ -4,7 +4,9 @@
    of its own by the stomp in its force against its foot IMU's impacts, `align.insole_clock`);
    every device resampled onto the 60 Hz grid they all cover.
 2. Orientation: the device's own quaternion where it gives one, else VQF (Laidig & Seel 2023,
-   the `vqf` package, offline 6D, 9D with a magnetometer) from gyroscope and accelerometer.
+   the `vqf` package, offline 6D, 9D with a magnetometer) from gyroscope and accelerometer,
+   each gyroscope interval turned by its mean rate so that orientations fall on their
+   timestamps (VQF integrates a sample over the interval that ends at it).
    Each device's earth frame has its own unknown heading. The filter takes its vertical from
    the accelerometer averaged over seconds, which the body's own speeding up and slowing
    down tilts (0 → 1.2 m/s over a second leans it by about 2°, the same way on every
@@ -105,7 +107,11 @@ def _orientation(s: ImuStream, body_acc: np.ndarray | None = None) -> np.ndarray
     if s.quat is not None:
         return rot.quat_normalize(s.quat)
     acc = s.acc if body_acc is None else s.acc - body_acc
-    return vqf_orientation(s.gyro, acc, float(np.median(np.diff(s.time))), s.mag)
+    # VQF turns each gyroscope sample through the interval that ends at it; a sample is the
+    # rate at its timestamp, so it gets the interval's mean rate (the plain samples would put
+    # every orientation half a sample ahead of its timestamp)
+    gyro = np.concatenate([s.gyro[:1], 0.5 * (s.gyro[1:] + s.gyro[:-1])])
+    return vqf_orientation(gyro, acc, float(np.median(np.diff(s.time))), s.mag)
 
 
 def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
