@@ -91,10 +91,15 @@ PROGRESSION_S = 1.0  # the body's walking velocity: the feet's mean over about a
 
 def vqf_orientation(gyro: np.ndarray, acc: np.ndarray, dt: float,
                     mag: np.ndarray | None = None) -> np.ndarray:
-    """Orientation (N, 4), sensor → an earth frame with z up, by offline VQF (default
-    parameters) from gyroscope (rad/s) and accelerometer (m/s²) sampled every dt s."""
+    """Orientation (N, 4) at the sample times, sensor → an earth frame with z up, by offline
+    VQF (default parameters) from gyroscope (rad/s) and accelerometer (m/s²) sampled every
+    dt s."""
     from vqf import offlineVQF
 
+    # VQF turns each gyroscope sample through the interval that ends at it; a sample is the
+    # rate at its time, so it gets the interval's mean rate (the plain samples would put every
+    # orientation half a sample ahead: 5 ms at 100 Hz, ~0.7° on a swinging limb)
+    gyro = np.concatenate([gyro[:1], 0.5 * (gyro[1:] + gyro[:-1])])
     out = offlineVQF(np.ascontiguousarray(gyro, dtype=float),
                      np.ascontiguousarray(acc, dtype=float),
                      None if mag is None else np.ascontiguousarray(mag, dtype=float), dt)
@@ -107,11 +112,7 @@ def _orientation(s: ImuStream, body_acc: np.ndarray | None = None) -> np.ndarray
     if s.quat is not None:
         return rot.quat_normalize(s.quat)
     acc = s.acc if body_acc is None else s.acc - body_acc
-    # VQF turns each gyroscope sample through the interval that ends at it; a sample is the
-    # rate at its timestamp, so it gets the interval's mean rate (the plain samples would put
-    # every orientation half a sample ahead of its timestamp)
-    gyro = np.concatenate([s.gyro[:1], 0.5 * (s.gyro[1:] + s.gyro[:-1])])
-    return vqf_orientation(gyro, acc, float(np.median(np.diff(s.time))), s.mag)
+    return vqf_orientation(s.gyro, acc, float(np.median(np.diff(s.time))), s.mag)
 
 
 def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
