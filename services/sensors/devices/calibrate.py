@@ -4,7 +4,9 @@
    of its own by the stomp in its force against its foot IMU's impacts, `align.insole_clock`);
    every device resampled onto the 60 Hz grid they all cover.
 2. Orientation: the device's own quaternion where it gives one, else VQF (Laidig & Seel 2023,
-   the `vqf` package, offline 6D, 9D with a magnetometer) from gyroscope and accelerometer.
+   the `vqf` package, offline 6D, 9D with a magnetometer) from gyroscope and accelerometer,
+   each gyroscope interval turned by its mean rate so that orientations fall on their
+   timestamps (VQF integrates a sample over the interval that ends at it).
    Each device's earth frame has its own unknown heading. The filter takes its vertical from
    the accelerometer averaged over seconds, which the body's own speeding up and slowing
    down tilts (0 → 1.2 m/s over a second leans it by about 2°, the same way on every
@@ -89,10 +91,15 @@ PROGRESSION_S = 1.0  # the body's walking velocity: the feet's mean over about a
 
 def vqf_orientation(gyro: np.ndarray, acc: np.ndarray, dt: float,
                     mag: np.ndarray | None = None) -> np.ndarray:
-    """Orientation (N, 4), sensor → an earth frame with z up, by offline VQF (default
-    parameters) from gyroscope (rad/s) and accelerometer (m/s²) sampled every dt s."""
+    """Orientation (N, 4) at the sample times, sensor → an earth frame with z up, by offline
+    VQF (default parameters) from gyroscope (rad/s) and accelerometer (m/s²) sampled every
+    dt s."""
     from vqf import offlineVQF
 
+    # VQF turns each gyroscope sample through the interval that ends at it; a sample is the
+    # rate at its time, so it gets the interval's mean rate (the plain samples would put every
+    # orientation half a sample ahead: 5 ms at 100 Hz, ~0.7° on a swinging limb)
+    gyro = np.concatenate([gyro[:1], 0.5 * (gyro[1:] + gyro[:-1])])
     out = offlineVQF(np.ascontiguousarray(gyro, dtype=float),
                      np.ascontiguousarray(acc, dtype=float),
                      None if mag is None else np.ascontiguousarray(mag, dtype=float), dt)
