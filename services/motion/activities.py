@@ -172,7 +172,9 @@ def draw_gait(
     width 3–22 cm, toe-out −5–20°, arm swing ×0.2–1.8 lagging heel strike by −0.15–0.35 of a
     step, trunk lean −2–14°, foot pitch at initial contact ×0.85–1.5 and at toe-off ×0.9–1.4
     (gait-lab feet roll further than the template: ≈ 20–27° toes up, 60–65° heel up), peak
-    swing knee flexion ×0.95–1.2."""
+    swing knee flexion ×0.95–1.2, pelvis vertical excursion ×0.45–1 (the template's reach-bound
+    excursion, 4.5–7.5 cm at 1.1 m/s, is above the normative 2.7–4.8 cm over 0.7–1.6 m/s of
+    Orendurff et al. 2004; people differ, so the scale is drawn rather than fixed)."""
     speed = _draw_speed(rng, pathology)
     ratio = float(np.clip(rng.lognormal(0.0, CADENCE_SD), 0.8, 1.25))
     if pathology is not None and pathology.kind == "shuffling":
@@ -189,6 +191,7 @@ def draw_gait(
         heel_strike_scale=float(rng.uniform(0.85, 1.5)),
         toe_off_scale=float(rng.uniform(0.9, 1.4)),
         knee_flexion_scale=float(rng.uniform(0.95, 1.2)),
+        vertical_scale=float(rng.uniform(0.45, 1.0)),
         pathology=pathology,
     )
 

@@ -195,7 +195,8 @@ class Planner(PlannerState):
         self.heading = psi
         self.t = hs_prev + SETTLE
         self._standing_keys(self.t)
-        info = {"speed": g.speed, "cadence": 60.0 / g.step_time, "step_length": g.step_length}
+        info = {"speed": g.speed, "cadence": 60.0 / g.step_time, "step_length": g.step_length,
+                "vertical_scale": g.vertical_scale}
         self._segment(kind, t_start, strikes, info)
 
     def _strike_keys(self, g: GaitCycle, side: int, t_land: float, amp: float, closing: bool,

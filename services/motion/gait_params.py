@@ -74,7 +74,10 @@ class GaitParams:
     extremes after heel strike, fraction of a step (negative: ahead); trunk_lean_deg forward
     lean of the trunk; heel_strike_scale, toe_off_scale scale the foot's pitch at initial
     contact and at toe-off (people differ in how far they roll over the foot);
-    knee_flexion_scale the peak swing knee flexion (and with it the foot's lift).
+    knee_flexion_scale the peak swing knee flexion (and with it the foot's lift);
+    vertical_scale the pelvis's vertical excursion over the gait cycle (1: as far as the legs'
+    reach lets it drop in double support; lower: the mid-stance peaks come down, the stance
+    knee bends more).
     """
 
     speed: float = 1.3
@@ -89,6 +92,7 @@ class GaitParams:
     heel_strike_scale: float = 1.0
     toe_off_scale: float = 1.0
     knee_flexion_scale: float = 1.0
+    vertical_scale: float = 1.0
     pathology: Pathology | None = None
 
     def __post_init__(self) -> None:
@@ -113,6 +117,8 @@ class GaitParams:
         for name in ("heel_strike_scale", "toe_off_scale", "knee_flexion_scale"):
             if not 0.5 <= getattr(self, name) <= 2.0:
                 raise ValueError(f"GaitParams.{name}={getattr(self, name)} outside 0.5–2")
+        if not 0.2 <= self.vertical_scale <= 1.0:
+            raise ValueError(f"GaitParams.vertical_scale={self.vertical_scale} outside 0.2–1")
         if self.stance_fraction is not None and not 0.52 <= self.stance_fraction <= 0.8:
             raise ValueError(f"GaitParams.stance_fraction={self.stance_fraction} outside 0.52–0.80")
 
@@ -144,6 +150,7 @@ class GaitCycle:
     bow: tuple[float, float]  # outward bow of the swing path (circumduction), m
     sway_frac: float  # pelvis lateral shift toward the stance foot, fraction of half-width
     bob: float  # nominal pelvis drop in double support below mid-stance, m
+    vertical_scale: float  # scale on the pelvis's vertical excursion (GaitParams)
     pelvis_rotation: float  # transverse rotation amplitude
     pelvis_list: tuple[float, float]  # swing-side drop during single support on this side
     hip_hike: tuple[float, float]  # swing-side raise while this side swings (stiff knee)
@@ -240,6 +247,7 @@ def resolve_gait(p: GaitParams, subject: Subject) -> GaitCycle:
         bow=(per["bow"][0], per["bow"][1]),
         sway_frac=max(0.25, 0.55 - 0.12 * v),
         bob=(0.018 + 0.012 * v) * k,
+        vertical_scale=p.vertical_scale,
         pelvis_rotation=_deg(1.5 + 2.7 * v),
         pelvis_list=(per["list"][0], per["list"][1]),
         hip_hike=(per["hike"][0], per["hike"][1]),

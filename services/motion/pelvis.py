@@ -33,6 +33,8 @@ SMOOTHING_S = {
     "arm_r": 0.15,
 }
 HEIGHT_SMOOTHING_S = 0.1
+ENVELOPE_S = 0.35  # the lower envelope's reach: more than half a step at ≥ 86 steps/min
+SCALE_SMOOTHING_S = 0.3  # the vertical scale blends over this between activities
 REACH_MARGIN = np.radians(12.0)  # knees stay this far from fully straight
 
 
@@ -98,5 +100,19 @@ def pelvis_track(
     z = smooth(
         np.minimum(ch["height"], erode(limit, fps, HEIGHT_SMOOTHING_S)), fps, HEIGHT_SMOOTHING_S
     )
-    pos = np.concatenate([xy, z[:, None]], axis=-1)
+    pos = np.concatenate([xy, _scaled_excursion(z, plan, t, fps)[:, None]], axis=-1)
     return PelvisTrack(pos=pos, quat=quat, heading=heading, channels=ch)
+
+
+def _scaled_excursion(z: np.ndarray, plan: Plan, t: np.ndarray, fps: float) -> np.ndarray:
+    """z with each walk's vertical excursion above its lower envelope scaled by the walk's
+    vertical_scale (1 outside walks); the envelope stays under z, so the result does too."""
+    scale = np.ones(t.shape)
+    for seg in plan.segments:
+        if "vertical_scale" in seg.info:
+            scale[(t >= seg.t0) & (t < seg.t1)] = seg.info["vertical_scale"]
+    if np.all(scale == 1.0):
+        return z
+    scale = np.minimum(smooth(scale, fps, SCALE_SMOOTHING_S), 1.0)
+    low = smooth(erode(z, fps, ENVELOPE_S), fps, ENVELOPE_S)
+    return low + scale * (z - low)
