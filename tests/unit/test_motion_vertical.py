@@ -34,6 +34,6 @@ def test_vertical_scale_lowers_the_peaks_and_keeps_the_feet() -> None:
 def test_vertical_scale_is_drawn_and_checked() -> None:
     rng = np.random.default_rng(3)
     scales = [draw_gait(rng, draw_subject(rng), None).vertical_scale for _ in range(200)]
-    assert 0.45 <= min(scales) and max(scales) <= 1.0 and np.std(scales) > 0.1
+    assert min(scales) >= 0.45 and max(scales) <= 1.0 and np.std(scales) > 0.1
     with pytest.raises(ValueError, match="vertical_scale"):
         GaitParams(vertical_scale=1.5)
