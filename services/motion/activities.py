@@ -174,7 +174,9 @@ def draw_gait(
     (gait-lab feet roll further than the template: ≈ 20–27° toes up, 60–65° heel up), peak
     swing knee flexion ×0.95–1.2, pelvis vertical excursion ×0.45–1 (the template's reach-bound
     excursion, 4.5–7.5 cm at 1.1 m/s, is above the normative 2.7–4.8 cm over 0.7–1.6 m/s of
-    Orendurff et al. 2004; people differ, so the scale is drawn rather than fixed)."""
+    Orendurff et al. 2004; people differ, so the scale is drawn rather than fixed), and the
+    swing's velocity peak moved by swing_lag −1–2 (the template's cubic swing decelerates from
+    mid-swing on; gait-lab ankles keep accelerating later and stop more sharply)."""
     speed = _draw_speed(rng, pathology)
     ratio = float(np.clip(rng.lognormal(0.0, CADENCE_SD), 0.8, 1.25))
     if pathology is not None and pathology.kind == "shuffling":
@@ -192,6 +194,7 @@ def draw_gait(
         toe_off_scale=float(rng.uniform(0.9, 1.4)),
         knee_flexion_scale=float(rng.uniform(0.95, 1.2)),
         vertical_scale=float(rng.uniform(0.45, 1.0)),
+        swing_lag=float(rng.uniform(-1.0, 2.0)),
         pathology=pathology,
     )
 

@@ -71,7 +71,8 @@ class StanceTable:
     floor); pitch_on / dur_on: the landing roll (from pitch_on to flat over dur_on s);
     pitch_off / dur_off: the lift roll (from flat to pitch_off over the last dur_off s);
     knee_off: knee flexion wanted at lift-off (0: none; see `push_off_pitch`);
-    knee_peak, clearance, bow: the swing that ends at this stance."""
+    knee_peak, clearance, bow, swing_lag: the swing that ends at this stance (swing_lag: see
+    `swing_progress`)."""
 
     t_on: np.ndarray
     t_off: np.ndarray
@@ -86,6 +87,7 @@ class StanceTable:
     knee_peak: np.ndarray
     clearance: np.ndarray
     bow: np.ndarray
+    swing_lag: np.ndarray | None = None
 
     def __len__(self) -> int:
         return int(self.t_on.shape[0])
@@ -171,6 +173,14 @@ def lift_bump(s: np.ndarray) -> np.ndarray:
     return s * s * (1.0 - s) ** 4 / _LIFT_NORM
 
 
+def swing_progress(s: np.ndarray, lag: np.ndarray) -> np.ndarray:
+    """The horizontal progress parameter of a swing at fractions s: s − lag · s²(1−s)², the same
+    ends and end rates as s (the lift-off and touch-down velocities are kept); lag > 0 moves the
+    foot's forward velocity peak later in swing (a shorter, sharper deceleration before
+    touch-down), lag < 0 earlier. Monotonic for |lag| < 5."""
+    return s - lag * s * s * (1.0 - s) ** 2
+
+
 def clearance_bump(s: np.ndarray) -> np.ndarray:
     """Symmetric bump 16 s²(1−s)²: 0 with zero slope at both ends, 1 at mid-swing."""
     return 16.0 * s * s * (1.0 - s) ** 2
@@ -203,6 +213,9 @@ def base_track(geo: FootGeometry, tab: StanceTable, t: np.ndarray, side_sign: fl
         s = np.clip((t[m] - t0[j]) / dur, 0.0, 1.0)
         phase[m] = s
         pos[m] = _hermite(s, p0[j], v0[j], p1[j], v1[j], dur)
+        if tab.swing_lag is not None and np.any(tab.swing_lag):
+            u = swing_progress(s, tab.swing_lag[1:][j])
+            pos[m, :2] = _hermite(u, p0[j], v0[j], p1[j], v1[j], dur)[:, :2]
         pitch[m] = _hermite(s, th0[j], w0[j], th1[j], w1[j], dur)
         # toes: leave their lift-off angle over the first part of swing, take their
         # touch-down angle over the last part (each a Hermite with matched end rates)

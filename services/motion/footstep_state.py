@@ -43,6 +43,7 @@ class _Stance:
     knee_peak: float = 0.0
     clearance: float = 0.0
     bow: float = 0.0
+    swing_lag: float = 0.0
 
 
 @dataclass
@@ -222,6 +223,7 @@ class PlannerState:
         knee_peak: float,
         clearance: float,
         bow: float = 0.0,
+        swing_lag: float = 0.0,
     ) -> None:
         prev = self._foot(side)
         if t <= prev.t_off:
@@ -237,6 +239,7 @@ class PlannerState:
                 knee_peak=knee_peak,
                 clearance=clearance,
                 bow=bow,
+                swing_lag=swing_lag,
             )
         )
 

@@ -186,6 +186,7 @@ class Planner(PlannerState):
                 knee,
                 g.clearance * (1.2 if backward else 1.0),
                 g.bow[side],
+                0.0 if backward or closing else g.swing_lag,
             )
             strikes.append(t_land)
             amp = 0.0 if closing else (0.5 if i == 1 else 1.0)
@@ -313,6 +314,7 @@ class Planner(PlannerState):
                     "knee_peak",
                     "clearance",
                     "bow",
+                    "swing_lag",
                 )
             }
             tables.append(StanceTable(**col))

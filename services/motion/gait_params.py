@@ -77,7 +77,8 @@ class GaitParams:
     knee_flexion_scale the peak swing knee flexion (and with it the foot's lift);
     vertical_scale the pelvis's vertical excursion over the gait cycle (1: as far as the legs'
     reach lets it drop in double support; lower: the mid-stance peaks come down, the stance
-    knee bends more).
+    knee bends more); swing_lag when in swing the foot moves fastest (0: the template's
+    cubic; > 0 later, with a sharper deceleration before touch-down; < 0 earlier).
     """
 
     speed: float = 1.3
@@ -93,6 +94,7 @@ class GaitParams:
     toe_off_scale: float = 1.0
     knee_flexion_scale: float = 1.0
     vertical_scale: float = 1.0
+    swing_lag: float = 0.0
     pathology: Pathology | None = None
 
     def __post_init__(self) -> None:
@@ -119,6 +121,8 @@ class GaitParams:
                 raise ValueError(f"GaitParams.{name}={getattr(self, name)} outside 0.5–2")
         if not 0.2 <= self.vertical_scale <= 1.0:
             raise ValueError(f"GaitParams.vertical_scale={self.vertical_scale} outside 0.2–1")
+        if not -3.0 <= self.swing_lag <= 3.0:
+            raise ValueError(f"GaitParams.swing_lag={self.swing_lag} outside −3–3")
         if self.stance_fraction is not None and not 0.52 <= self.stance_fraction <= 0.8:
             raise ValueError(f"GaitParams.stance_fraction={self.stance_fraction} outside 0.52–0.80")
 
@@ -151,6 +155,7 @@ class GaitCycle:
     sway_frac: float  # pelvis lateral shift toward the stance foot, fraction of half-width
     bob: float  # nominal pelvis drop in double support below mid-stance, m
     vertical_scale: float  # scale on the pelvis's vertical excursion (GaitParams)
+    swing_lag: float  # the swing's horizontal progress warp (foot_motion.swing_progress)
     pelvis_rotation: float  # transverse rotation amplitude
     pelvis_list: tuple[float, float]  # swing-side drop during single support on this side
     hip_hike: tuple[float, float]  # swing-side raise while this side swings (stiff knee)
@@ -248,6 +253,7 @@ def resolve_gait(p: GaitParams, subject: Subject) -> GaitCycle:
         sway_frac=max(0.25, 0.55 - 0.12 * v),
         bob=(0.018 + 0.012 * v) * k,
         vertical_scale=p.vertical_scale,
+        swing_lag=p.swing_lag,
         pelvis_rotation=_deg(1.5 + 2.7 * v),
         pelvis_list=(per["list"][0], per["list"][1]),
         hip_hike=(per["hike"][0], per["hike"][1]),
