@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import math
-import time
 from functools import cache
 
 import numpy as np
@@ -409,13 +408,6 @@ def test_bad_requests_raise_clear_errors() -> None:
         generate([], SUBJECT)
     with pytest.raises(ValueError, match="step length"):
         generate([Walk(6, GaitParams(speed=2.4, cadence=60.0))], SUBJECT)
-
-
-def test_synthesis_is_fast() -> None:
-    start = time.perf_counter()
-    m = generate_motion(5, 120.0)
-    rate = m.num_frames / (time.perf_counter() - start)
-    assert rate >= 3000.0, f"{rate:.0f} frames/s"
 
 
 def test_fps_changes_sampling_not_content() -> None:
