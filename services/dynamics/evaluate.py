@@ -93,6 +93,8 @@ def kinematic_baseline(est, session) -> dict[str, np.ndarray]:
 def oracle_reference(session, name: str = "") -> Reference:
     """The session's reference with its true kinematics as the estimate."""
     tr = session.truth
+    if tr is None or "truth_joint_quat" not in tr:
+        raise ValueError(f"{name or 'session'}: row (o) needs the session's truth_* arrays")
     est = perfect_estimate(tr["truth_root_pos"], tr["truth_joint_quat"],
                            session.meta.subject.height_m, session.fps)
     return Reference.from_estimate(est, session, with_truth=False, name=name)

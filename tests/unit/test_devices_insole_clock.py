@@ -145,3 +145,14 @@ def test_a_force_pairing_two_ways_is_refused_as_ambiguous():
                                                 r"left_foot: 2 force events and 1 impacts "
                                                 r"pair as well at offsets"):
         calibrate(sim.raw)
+
+
+def test_stomps_at_both_ends_of_a_long_recording_pair_despite_the_drift(monkeypatch):
+    # 10 min at 100 ppm: the second stomp's lag is 60 ms off the first's, beyond MATCH_S
+    offset, drift, impacts = 1.3, 100e-6, [2.0, 602.0]
+    force_events = [offset + (1 + drift) * x for x in impacts]
+    monkeypatch.setattr(al, "force_tap_times", lambda t, force: force_events)
+    got = al.insole_clock("left insole", np.zeros(2), np.zeros(2), impacts, "left_foot")
+    assert got.events == 2
+    assert got.offset_s == pytest.approx(offset, abs=1e-6)
+    assert got.drift == pytest.approx(drift, abs=1e-9)

@@ -121,6 +121,8 @@ def test_bad_movesense_files_name_the_line_or_field(tmp_path):
         read_movesense(_log(tmp_path, [_packet(0)], kind="ECG"))
     with pytest.raises(DeviceImportError, match=r"Meas.IMU6\[0\].Timestamp: -5 is not"):
         read_movesense(_log(tmp_path, [_packet(-5)]))
+    with pytest.raises(DeviceImportError, match=r"Meas.IMU6: no packets"):
+        read_movesense(_log(tmp_path, []))
     capture = tmp_path / "capture.json"
     capture.write_text(json.dumps({"Body": _packet(0), "Uri": "1/Meas/IMU6/104"}) + "\n"
                        + json.dumps({"Body": _packet(40), "Uri": "1/Meas/ECG/125"}) + "\n")

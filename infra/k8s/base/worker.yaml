@@ -58,7 +58,7 @@ spec:
             requests:
               cpu: "1"
               memory: 640Mi
-            limits:  # a 30 min session peaks at 2.3 GiB with today's pipeline
+            limits:  # a 30 min session peaks at 0.72 GiB (grip bench process --minutes 30)
               cpu: "1"
               memory: 3Gi
           securityContext:
@@ -75,6 +75,6 @@ spec:
         - name: var
           emptyDir:
             sizeLimit: 256Mi
-        - name: tmp  # the session and the result archive while they move to and from S3
-          emptyDir:  # 30 min: a 175 MiB session, an 87 MiB result
+        - name: tmp  # the session and the result archive while they move to and from S3, and
+          emptyDir:  # KinematicsNet's spilled outputs; 30 min: 175 MiB, 87 MiB and ~106 MiB
             sizeLimit: 2Gi

@@ -40,6 +40,7 @@ DRIFT_MIN_SPAN_S = 60.0
 QUIET_S, QUIET_GAP_S, QUIET_MS2, QUIET_GYRO = 0.4, 0.15, 1.0, 0.3
 FORCE_TAP, FORCE_QUIET = 0.25, 0.05  # of the force's stance level (its 95th percentile)
 MATCH_S = 0.03  # a force event and an impact this close are the same event
+MAX_DRIFT = 200e-6  # clocks drift apart at most this much (crystals: tens of ppm)
 
 
 @dataclass
@@ -160,18 +161,24 @@ def insole_clock(name: str, t: np.ndarray, force: np.ndarray, impacts: list[floa
             + ("its force shows none" if not mine.size else f"{foot} shows none")
             + " (stomp once while standing still, or give timestamps on a shared clock)")
     theirs = np.array(impacts)
-    lag = (mine[:, None] - theirs[None, :]).ravel()
-    votes = np.array([(np.abs(lag - x) < MATCH_S).sum() for x in lag])
-    best = float(lag[np.argmax(votes)])
-    rivals = np.abs(lag - best) >= 2 * MATCH_S
+    d = mine[:, None] - theirs[None, :]
+    lag, at = d.ravel(), np.broadcast_to(theirs[None, :], d.shape).ravel()
+
+    def agree(k: int) -> np.ndarray:
+        # pairings whose lag is pairing k's, up to the drift their time apart allows
+        return np.abs(lag - lag[k]) < MATCH_S + MAX_DRIFT * np.abs(at - at[k])
+
+    votes = np.array([agree(k).sum() for k in range(lag.size)])
+    k_best = int(np.argmax(votes))
+    best = float(lag[k_best])
+    rivals = ~agree(k_best) & (np.abs(lag - best) >= 2 * MATCH_S)
     if rivals.any() and votes[rivals].max() >= votes.max():
         other = float(lag[rivals][np.argmax(votes[rivals])])
         raise DeviceImportError(
             f"{name}: cannot align its clock to {foot}: {len(mine)} force events and "
             f"{len(theirs)} impacts pair as well at offsets {best:.3f} s and {other:.3f} s; "
             "stomp once (or once at the start and once at the end) while standing still")
-    d = mine[:, None] - theirs[None, :]
-    i, j = np.nonzero(np.abs(d - best) < MATCH_S)
+    i, j = np.nonzero(agree(k_best).reshape(d.shape))
     keep = np.unique(i, return_index=True)[1]  # one impact per force event
     a, b = mine[i[keep]], theirs[j[keep]]
     if len(a) >= 2 and b[-1] - b[0] >= DRIFT_MIN_SPAN_S:

@@ -128,8 +128,12 @@ def _lines(path: Path, text: str) -> dict[str, _Stream]:
     return out
 
 
-def _read(stream: _Stream, keys: tuple[str, ...]) -> tuple[np.ndarray, list[np.ndarray]]:
-    """A stream's sample times (s) and its arrays `keys` (an optional ArrayMagn last)."""
+def _read(stream: _Stream, keys: tuple[str, ...], where: str
+          ) -> tuple[np.ndarray, list[np.ndarray]]:
+    """A stream's sample times (s) and its arrays `keys` (an optional ArrayMagn last);
+    `where` names the stream in errors."""
+    if not stream.packets:
+        raise DeviceImportError(f"{where}: no packets")
     stamps: list[tuple[int, int]] = []
     arrays: list[list[np.ndarray | None]] = [[] for _ in keys]
     for where, p in stream.packets:
@@ -178,7 +182,8 @@ def read_movesense(path: str | Path) -> ImuStream:
         if len(streams) > 1:
             raise DeviceImportError(f"{path}: both {kind} and {', '.join(set(streams) - {kind})}"
                                     " streams; give one sensor's IMU once")
-        t, (acc, gyro, mag) = _read(streams[kind], ("ArrayAcc", "ArrayGyro", "ArrayMagn"))
+        t, (acc, gyro, mag) = _read(streams[kind], ("ArrayAcc", "ArrayGyro", "ArrayMagn"),
+                                   f"{path}: Meas.{kind}")
     else:
         t, acc, gyro, mag = _merge(path, streams)
     return ImuStream(time=t, acc=acc, gyro=gyro * GYRO_UNITS["deg/s"], mag=mag,
@@ -192,7 +197,7 @@ def _merge(path: Path, streams: dict[str, _Stream]
     if missing:
         raise DeviceImportError(f"{path}: no /Meas/{missing[0]} stream (found "
                                 f"{', '.join(streams)}); an IMU needs /Meas/Acc and /Meas/Gyro")
-    read = {k: _read(s, (SEPARATE[k],)) for k, s in streams.items()}
+    read = {k: _read(s, (SEPARATE[k],), f"{path}: Meas.{k}") for k, s in streams.items()}
     t = read["Acc"][0]
     lo = max(r[0][0] for r in read.values())
     hi = min(r[0][-1] for r in read.values())
