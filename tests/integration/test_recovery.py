@@ -192,6 +192,8 @@ def test_watchdog_sweep_fails_overdue_runs_readably(stack: Stack, processed: Pro
     """The sweep on this stack's database: an overdue queued run fails with a reason, a silent
     running run is queued again, and one silent on its last attempt fails."""
     now = utcnow()
+    # one transaction: the stack's own watchdog (every 2 s) never sees these rows uncommitted,
+    # so only this sweep acts on them
     with transaction(stack.db_url) as db:
         session = db.get(runs.SessionRecord, processed.session["id"])
         made = [runs.new_run(db, session, "test", budget=60, queue_allowance_s=0)
@@ -203,8 +205,8 @@ def test_watchdog_sweep_fails_overdue_runs_readably(stack: Stack, processed: Pro
                 "kinematics", 0.5
             r.heartbeat_at, r.deadline_at = now - timedelta(seconds=60), now + timedelta(hours=1)
             r.worker_host = "elsewhere:1"
+        db.flush()
         ids = [r.id for r in made]
-    with transaction(stack.db_url) as db:
         swept = runs.sweep(db, heartbeat_timeout_s=30, max_attempts=3, now=now)
         assert [rid for rid, _ in swept.requeue] == [ids[1]]
         assert sorted(swept.failed) == [ids[0], ids[2]]

@@ -67,11 +67,16 @@ def test_cut_restarts_time_and_keeps_the_truth_in_the_window():
 
 
 def test_synthetic_clips_start_mid_stride():
-    s = _clip()
-    assert s.num_frames == 120
-    c = s.insole_contact > 0.5
-    assert not (c[0].all() and c[-1].all())  # a foot swings at an end
-    assert sum(len(contact_runs(c[:, k])) for k in (0, 1)) >= 3  # walking, not standing
+    swinging = 0
+    for seed in range(lw.SYNTHETIC_SEED, lw.SYNTHETIC_SEED + 6):
+        s = lw.synthetic_clip(seed, 2.0)
+        assert s.num_frames == 120
+        c = s.insole_contact > 0.5
+        swinging += not c[0].all()  # a foot in swing at the first frame
+        assert sum(len(contact_runs(c[:, k])) for k in (0, 1)) >= 3  # walking, not standing
+    # the cut falls at random phases: in single support (about two thirds of a stride) in
+    # some clips, not aligned to a heel strike in all of them
+    assert 1 <= swinging <= 5
 
 
 def test_errors_are_zero_for_the_truth_and_follow_a_wrong_speed():

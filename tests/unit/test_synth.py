@@ -214,9 +214,14 @@ def test_cop_travels_heel_to_toe_through_each_stance() -> None:
 
 
 def test_procedural_gait_cop_rolls_with_the_foot() -> None:
+    from services.motion.activities import BackwardSteps, Stand
+    from services.motion.gait_params import Subject
+    from services.motion.procedural import generate
+
+    backward_steps = generate([Stand(0.5), BackwardSteps(steps=5), Stand(0.5)],
+                              Subject(1.7, 70.0), FPS)
     forward = backward = 0
-    for seed in (0, 6, 15):
-        motion = _gait(seed)
+    for motion in (_gait(0), _gait(6), _gait(15), backward_steps):
         cop = _clean(motion)["insole_cop"]
         skel = motion.skeleton
         pos, glob = motion.global_pose()
