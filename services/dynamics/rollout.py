@@ -425,11 +425,11 @@ def rollout_windows(windows: Iterable[Window], num_frames: int, net: DynamicsNet
     cfg = cfg or RecoveryConfig()
     it = iter(windows)
     win = next(it)
-    ref = win.ref
+    fps = win.ref.fps  # only scalars of the first window are kept: its arrays go with it
     drive = _Driver(win, net, env)
-    skel = Skeleton(ref.height_m)
+    skel = Skeleton(win.ref.height_m)
     T = num_frames
-    N = max(1, int(round(cfg.buffer_s * ref.fps)))
+    N = max(1, int(round(cfg.buffer_s * fps)))
     span = win.span
     rec = _Recorder(span.stop if span.stop == T else span.stop + N, sink)
     state = drive.start()
@@ -437,7 +437,7 @@ def rollout_windows(windows: Iterable[Window], num_frames: int, net: DynamicsNet
     # AMP inputs of the last WINDOW states; featurised only when the root is low enough for
     # the discriminator to matter.
     recent = [_amp(state)] * WINDOW
-    settle = max(1, int(round(cfg.settle_s * ref.fps)))
+    settle = max(1, int(round(cfg.settle_s * fps)))
     settle_until = 0  # after a reset, frames before this one with no foot contact: recovered
     while True:
         if span.start < span.stop and span.lo > span.start - min(span.start, N):
@@ -484,6 +484,6 @@ def rollout_windows(windows: Iterable[Window], num_frames: int, net: DynamicsNet
     if span.stop != T:
         raise ValueError(f"the windows end at frame {span.stop}, the session at {T}")
     rec.emit(T)
-    out = {"fps": np.array(ref.fps)}
+    out = {"fps": np.array(fps)}
     out.update(drive.stats())
     return out
