@@ -14,9 +14,7 @@ from services.body.skeleton import FOOT_JOINTS, KEY_JOINTS
 from services.kinematics.features import KinematicEstimate, decode, session_features
 from services.kinematics.fusion import fused_velocities
 from services.kinematics.model import (
-    PREVIOUS,
     STAGE_DIMS,
-    STAGES,
     KinematicsNet,
     stack_outputs,
 )
@@ -91,14 +89,10 @@ def run_outputs(model: KinematicsNet, x: np.ndarray, chunk: int = CHUNK_FRAMES,
     T = x.shape[0]
     if out is None:
         out = np.empty((T, sum(STAGE_DIMS.values())), dtype=np.float32)
-    states: dict[str, tuple[torch.Tensor, torch.Tensor] | None] = dict.fromkeys(STAGES)
+    states = None
     for a in range(0, T, chunk):
-        xn = model.normalize(torch.from_numpy(np.ascontiguousarray(x[a : a + chunk]))[None])
-        outs: dict[str, torch.Tensor] = {}
-        for name in STAGES:
-            prev = PREVIOUS[name]
-            inp = xn if prev is None else torch.cat([xn, outs[prev]], dim=-1)
-            outs[name], states[name] = model.stages[name](inp, states[name])
+        outs, states = model.forward_from(
+            torch.from_numpy(np.ascontiguousarray(x[a : a + chunk]))[None], states)
         out[a : a + chunk] = stack_outputs(outs)[0].numpy()
     return out
 

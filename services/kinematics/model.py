@@ -60,13 +60,21 @@ class KinematicsNet(nn.Module):
 
     def forward(self, x: torch.Tensor) -> dict[str, torch.Tensor]:
         """Chained inference: each stage is fed the sensors and the previous stage's output."""
+        return self.forward_from(x)[0]
+
+    def forward_from(self, x: torch.Tensor, states: dict[str, State] | None = None
+                     ) -> tuple[dict[str, torch.Tensor], dict[str, State]]:
+        """`forward` continuing each stage's LSTM from `states` (None: the initial states),
+        and the states it ends in: a sequence run a chunk at a time."""
         xn = self.normalize(x)
         out: dict[str, torch.Tensor] = {}
+        end: dict[str, State] = {}
         for name in STAGES:
             prev = PREVIOUS[name]
             inp = xn if prev is None else torch.cat([xn, out[prev]], dim=-1)
-            out[name], _ = self.stages[name](inp)
-        return out
+            out[name], end[name] = self.stages[name](inp, None if states is None
+                                                     else states[name])
+        return out, end
 
     def forward_teacher(self, x: torch.Tensor, truth: dict[str, torch.Tensor],
                         noise_std: float = 0.0) -> dict[str, torch.Tensor]:

@@ -66,6 +66,13 @@ def test_chunked_kinematics_equals_one_pass() -> None:
     x = rng.normal(0.0, 0.5, (400, NUM_INPUTS)).astype(np.float32)
     whole = run_outputs(model, x, chunk=400)
     assert np.abs(run_outputs(model, x, chunk=97) - whole).max() < 1e-5
+    import torch
+
+    from services.kinematics.infer import stack_outputs
+
+    with torch.no_grad():  # one pass of the network's own forward
+        one = stack_outputs(model(torch.from_numpy(x)[None]))[0].numpy()
+    assert np.abs(whole - one).max() < 1e-5
 
 
 def test_features_in_chunks_are_the_features(synth_dir: Path) -> None:
