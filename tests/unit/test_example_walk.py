@@ -6,7 +6,6 @@ import numpy as np
 import pytest
 
 from services.analysis.gait import analyse
-from services.body.skeleton import Skeleton
 from services.cli.demo import example_session
 from services.motion.example import straight_walk
 from services.sensors.format import read_session
@@ -16,7 +15,7 @@ def test_the_example_walk_has_steady_strides_on_both_sides() -> None:
     m = straight_walk(2, 10.0)
     assert m.num_frames == 600
     assert np.array_equal(straight_walk(2, 10.0).root_pos, m.root_pos)  # deterministic
-    pos, _ = Skeleton(m.height_m).fk(m.local_quat, m.root_pos)
+    pos, _ = m.global_pose()
     g = analyse({"fps": np.array(m.fps), "root_pos": m.root_pos, "joint_quat": m.local_quat,
                  "joint_pos": pos, "contact": m.contact.astype(float)})
     assert g["left"]["n_strides"] >= 3 and g["right"]["n_strides"] >= 3
