@@ -128,6 +128,12 @@ def test_bad_movesense_files_name_the_line_or_field(tmp_path):
                        + json.dumps({"Body": _packet(40), "Uri": "1/Meas/ECG/125"}) + "\n")
     with pytest.raises(DeviceImportError, match=r"line 2: Uri '1/Meas/ECG/125' is not"):
         read_movesense(capture)
+    capture.write_text(json.dumps({"Body": _packet(0), "Uri": "2106300123/Meas/IMU6/104"})
+                       + "\n" + json.dumps({"Body": _packet(40),
+                                            "Uri": "2106300999/Meas/IMU6/104"}) + "\n")
+    with pytest.raises(DeviceImportError, match=r"line 2: Uri '2106300999/Meas/IMU6/104' is "
+                       r"from sensor '2106300999', line 1 from '2106300123'"):
+        read_movesense(capture)
     capture.write_text(json.dumps({"Body": _packet(0)}) + "\n{\"Body\": oops}\n")
     with pytest.raises(DeviceImportError, match=r"capture.json, line 2, column 10"):
         read_movesense(capture)

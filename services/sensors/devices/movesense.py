@@ -17,7 +17,8 @@ Two files carry them:
   showcase app): `{"Meas": {"IMU9": [packet, …]}}` (or `"IMU6"`, or `"Acc"` and `"Gyro"` with
   an optional `"Magn"`);
 * a capture of the notifications, one JSON object per line: `{"Body": packet, "Uri":
-  "<serial>/Meas/IMU9/104", …}` (the kind and rate from the Uri) or the bare IMU packet.
+  "<serial>/Meas/IMU9/104", …}` (the kind and rate from the Uri) or the bare IMU packet; one
+  file is one sensor, so Uris of two serials in it are refused.
 
 A packet's samples are spread evenly from its timestamp to the next packet's (the last packet
 at the median spacing), so the times follow the sensor's clock and not its nominal rate; a
@@ -100,6 +101,7 @@ def _streams(path: Path) -> dict[str, _Stream]:
 
 def _lines(path: Path, text: str) -> dict[str, _Stream]:
     out: dict[str, _Stream] = {}
+    sensor: tuple[str, int] | None = None  # the first Uri's serial and its line
     for n, line in enumerate(text.splitlines(), start=1):
         if not line.strip():
             continue
@@ -118,6 +120,14 @@ def _lines(path: Path, text: str) -> dict[str, _Stream]:
             raise DeviceImportError(f"{path}, line {n}: Uri {uri!r} is not /Meas/IMU6, "
                                     "/Meas/IMU9, /Meas/Acc, /Meas/Gyro or /Meas/Magn with "
                                     "its sample rate")
+        if m:  # one file is one sensor's recording: Uris of two serials are two sensors
+            serial = uri[: m.start()].strip("/")
+            if sensor is None:
+                sensor = (serial, n)
+            elif serial != sensor[0]:
+                raise DeviceImportError(
+                    f"{path}, line {n}: Uri {uri!r} is from sensor {serial!r}, line "
+                    f"{sensor[1]} from {sensor[0]!r}; give each sensor's capture its own file")
         kind = m.group(1) if m else ("IMU9" if "ArrayMagn" in body else "IMU6")
         s = out.setdefault(kind, _Stream())
         if m and s.rate_hz is None:
