@@ -66,8 +66,12 @@ def second_difference(x: np.ndarray, fps: float, stride: int | None = None) -> n
     return out
 
 
-def lowpass(x: np.ndarray, fps: float, cutoff_hz: float = 7.0) -> np.ndarray:
-    """4th-order zero-lag Butterworth low-pass along axis 0 (returned unfiltered when too short
-    for filtfilt's padding)."""
-    b, a = butter(4, cutoff_hz / (0.5 * fps))
-    return filtfilt(b, a, x, axis=0) if x.shape[0] > 3 * max(len(a), len(b)) else x
+def lowpass(x: np.ndarray, fps: float, cutoff_hz: float = 7.0, order: int = 4,
+            padtype: str = "odd") -> np.ndarray:
+    """Zero-lag Butterworth low-pass (4th order by default) along axis 0, returned unfiltered
+    when too short for filtfilt's padding. `padtype` "even" suits an offset that should stay
+    level at the ends (an odd extension carries an end transient on as a slope)."""
+    b, a = butter(order, cutoff_hz / (0.5 * fps))
+    if x.shape[0] <= 3 * max(len(a), len(b)):
+        return x
+    return filtfilt(b, a, x, axis=0, padtype=padtype)

@@ -25,7 +25,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.signal import butter, filtfilt
 
 from services.analysis.events import clean_contact
 from services.body import rotations as rot
@@ -33,6 +32,7 @@ from services.body.skeleton import FOOT_JOINTS, KEY_JOINTS, Skeleton
 from services.dynamics.reference import Reference
 from services.motion.signals import smoothstep
 from services.motion.soles import contact_runs
+from services.signals import lowpass
 
 STILL_FOOT_MPS = 0.3  # without insoles, a foot slower than this (horizontally) stands
 SWING_CLEARANCE_M = 0.03
@@ -143,16 +143,6 @@ def _flat_swing_ends(quat: np.ndarray, runs: list[tuple[int, int]]) -> None:
         mid[:] = rot.quat_slerp(mid, np.broadcast_to(quat[a2], mid.shape), land)
 
 
-def _lowpass(x: np.ndarray, fps: float, cutoff_hz: float) -> np.ndarray:
-    if x.shape[0] < 13:
-        return x
-    b, a = butter(2, min(0.99, cutoff_hz / (0.5 * fps)))
-    # even extension: the correction is an offset, level at the ends (an odd extension
-    # carries the estimate's start-up transient on as a slope)
-    return filtfilt(b, a, x, axis=0, padtype="even",
-                    padlen=min(3 * max(len(a), len(b)), x.shape[0] - 1))
-
-
 def _load_share(ref: Reference, stance: np.ndarray) -> np.ndarray:
     st = stance.astype(np.float64)
     w = st * np.maximum(ref.insole_grf, 1.0) if ref.has_insoles else st
@@ -189,10 +179,11 @@ def build_plan(ref: Reference) -> ContactPlan:
             correction[:, k] = np.interp(frames, frames[anyone], correction[anyone, k])
     else:  # no stance anywhere: the estimate's path, on its rest height
         correction[:] = 0.0
-    root = est_root + _lowpass(correction, fps, ROOT_CUTOFF_HZ)
+    # (even extension: the correction is an offset, level at the ends)
+    root = est_root + lowpass(correction, fps, ROOT_CUTOFF_HZ, order=2, padtype="even")
     # the estimate's pelvis height is noisy (vertical accelerations of 8 m/s² and more, where
     # walking has about 3): its height path is low-passed at the step frequency's harmonics
-    root[:, 2] = _lowpass(root[:, 2:3], fps, ROOT_Z_CUTOFF_HZ)[:, 0]
+    root[:, 2] = lowpass(root[:, 2], fps, ROOT_Z_CUTOFF_HZ, order=2, padtype="even")
     root_vel = np.gradient(root, dt, axis=0)
     foot_vel = np.gradient(feet, dt, axis=0)
     foot_vel[stance] = 0.0
