@@ -25,19 +25,20 @@ RETURN_GAIN = 0.3  # share of the stance foot's offset a landing does not carry 
 SMOOTH_S = 0.1  # time constant of the CoM/root shift, s (a touchdown moves it in steps)
 
 
-def next_pins(plan: ContactPlan) -> np.ndarray:
+def next_pins(plan: ContactPlan, backwards: bool = False) -> np.ndarray:
     """Per frame and foot (T, 2, 2) the plan's pin of the stance run at or after the frame
-    (after the final run, and where the foot never stands, the frame's own target)."""
+    (`backwards`: at or before it); where there is none, the frame's own target."""
     T = plan.num_frames
     pins = plan.foot_pos[:, :, :2].copy()
+    frames = range(T) if backwards else range(T - 1, -1, -1)
     for side in (0, 1):
         st = plan.stance[:, side]
-        nxt = None
-        for t in range(T - 1, -1, -1):
+        pin = None
+        for t in frames:
             if st[t]:
-                nxt = plan.foot_pos[t, side, :2]
-            if nxt is not None:
-                pins[t, side] = nxt
+                pin = plan.foot_pos[t, side, :2]
+            if pin is not None:
+                pins[t, side] = pin
     return pins
 
 
@@ -48,6 +49,7 @@ class Footholds:
         self._alpha = min(1.0, control_dt / SMOOTH_S)
         self._plan: ContactPlan | None = None
         self._pins = np.zeros((0, 2, 2))
+        self._last_pins = np.zeros((0, 2, 2))
         self.settled_at = np.zeros((2, 2))  # per foot, where it last settled flat
         self.reset()
 
@@ -70,13 +72,17 @@ class Footholds:
         """The plan the offsets are measured against (its pins per frame)."""
         self._plan = plan
         self._pins = next_pins(plan)
+        self._last_pins = next_pins(plan, backwards=True)
 
     def settled(self, plan: ContactPlan, t: int, side: int, foot_xy: np.ndarray) -> None:
-        """Foot `side` settled flat at foot_xy (2,) on frame t: its offset from the plan."""
+        """Foot `side` settled flat at foot_xy (2,) on frame t: its offset from the plan's pin
+        of that stance run (for a foot held down past its planned lift-off, the run it
+        belongs to, not the next one)."""
         if self._plan is not plan:
             self.prepare(plan)
         self.settled_at[side] = foot_xy
-        self.offset[side] = foot_xy - self._pins[t, side]
+        pins = self._pins if plan.stance[t, side] else self._last_pins
+        self.offset[side] = foot_xy - pins[t, side]
 
     def update(self, plan: ContactPlan, t: int, stance: list[int], com_plan: np.ndarray
                ) -> None:

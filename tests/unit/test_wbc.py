@@ -228,6 +228,31 @@ def test_targets_move_with_the_real_footholds_and_landings_return_to_the_plan():
     assert np.allclose(fh.swing_offset(plan, k, other), s * (1.0 - RETURN_GAIN) * off)
 
 
+def test_a_foot_held_down_past_its_lift_off_is_measured_against_its_own_stance_run():
+    """A foot kept on the floor after the plan lifted it (the other foot not yet down)
+    that settles flat again: its offset is from the pin of the run it stood in, not from the
+    next run's pin a step ahead (which would throw the CoM and root targets a step back)."""
+    from services.dynamics.footholds import Footholds, next_pins
+    from services.motion.soles import contact_runs
+
+    plan = build_plan(_walk_reference())
+    side = 0
+    runs = contact_runs(plan.stance[:, side])
+    assert len(runs) >= 2, "the walk has two stance runs of one foot"
+    (_, b), (a2, _) = runs[0], runs[1]
+    t = b + 1  # the plan has lifted the foot
+    own, ahead = plan.foot_pos[b, side, :2], plan.foot_pos[a2, side, :2]
+    assert np.linalg.norm(ahead - own) > 0.2  # a step apart
+    assert np.array_equal(next_pins(plan, backwards=True)[t, side], own)
+    assert np.array_equal(next_pins(plan)[t, side], ahead)
+    fh = Footholds(1.0 / 60.0)
+    off = np.array([0.02, -0.01])
+    fh.settled(plan, t, side, own + off)
+    assert np.allclose(fh.offset[side], off)
+    fh.settled(plan, a2, side, ahead + off)  # settling in its next run: from that run's pin
+    assert np.allclose(fh.offset[side], off)
+
+
 def test_a_reset_shifts_the_targets_onto_where_the_humanoid_was_put():
     ref, plan, env, ctrl = _standing(0.5)
     ctrl.prepare(plan)
