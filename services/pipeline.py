@@ -20,6 +20,7 @@ from typing import Any
 import numpy as np
 
 from services.result import Result, SubjectSize
+from services.result_spill import ResultSpill, release
 
 Progress = Callable[[str, float], None]
 StageProgress = Callable[[float], None]
@@ -39,6 +40,7 @@ class Context:
     kinematics: Any = None
     arrays: dict[str, np.ndarray] = field(default_factory=dict)
     metrics: dict[str, Any] = field(default_factory=dict)
+    frames: ResultSpill | None = None  # the per-frame arrays' file (`arrays` maps them)
 
 
 @dataclass
@@ -81,36 +83,42 @@ def _kinematics(ctx: Context, progress: StageProgress) -> None:
     first = est.frames(slice(0, 1))
     start = np.array([0.0, 0.0, -first.joint_rel[0, :, 2].min() + skel.ankle_height])
     root = start[None] + positions(est.key_vel[:, KEY_JOINTS.index(0)], est.fps)
-    quat = np.empty((T, 24, 4), np.float32)
-    joint_pos = np.empty((T, 24, 3), np.float32)
-    for a in range(0, T, CHUNK_FRAMES):  # the pose a chunk at a time
+    frames = _frames(ctx, T)
+    for a in range(0, T, CHUNK_FRAMES):  # the pose a chunk at a time, into the file
         k = slice(a, a + CHUNK_FRAMES)
         local = est.frames(k).local_quat
-        quat[k], joint_pos[k] = local, skel.fk(local, root[k])[0]
+        frames(a, {"root_pos": root[k], "joint_quat": local,
+                   "joint_pos": skel.fk(local, root[k])[0], "contact": s.insole_contact[k],
+                   "source": np.zeros(local.shape[0])})
+    ctx.arrays.update(frames.arrays())
     ctx.arrays.update({
         "fps": np.array(s.fps),
-        "root_pos": root.astype(np.float32),
-        "joint_quat": quat,
-        "joint_pos": joint_pos,
-        "contact": s.insole_contact.astype(np.float32),
-        "source": np.zeros(s.num_frames, np.float32),
         "subject_height_m": np.array(s.meta.subject.height_m),
         "subject_mass_kg": np.array(s.meta.subject.mass_kg),
     })
 
 
+def _frames(ctx: Context, num_frames: int) -> ResultSpill:
+    """The run's per-frame RESULT arrays (in a temporary file), made by the first stage that
+    writes them."""
+    if ctx.frames is None:
+        ctx.frames = ResultSpill(num_frames)
+    return ctx.frames
+
+
 def _dynamics(ctx: Context, progress: StageProgress) -> None:
     from services.analysis.gait import recovered_stretches
-    from services.dynamics.rollout import Collect, rollout_windows, shipped_dynamics
+    from services.dynamics.rollout import rollout_windows, shipped_dynamics
     from services.dynamics.windows import session_windows, spans
 
     T = ctx.session.num_frames
     # a window of the reference at a time; the simulated frames overwrite the kinematic
-    # baseline's arrays in place as they are final
+    # baseline's in the file as they are final
     windows = session_windows(ctx.kinematics, ctx.session, spans(T))
-    sink = Collect(T, ctx.arrays)
-    out = rollout_windows(windows, T, shipped_dynamics(), sink, progress=progress)
+    frames = _frames(ctx, T)
+    out = rollout_windows(windows, T, shipped_dynamics(), frames, progress=progress)
     ctx.kinematics = None  # the estimate is frames long; nothing after this stage needs it
+    ctx.arrays.update(frames.arrays())
     ctx.arrays.update(out)
     src = ctx.arrays["source"]
     # recoveries: stretches of recovered frames (falls within a second of each other share one)
@@ -125,6 +133,8 @@ def _analysis(ctx: Context, progress: StageProgress) -> None:
     ctx.metrics["gait"] = analyse(ctx.arrays, SubjectSize(s.height_m, s.mass_kg))
     # the quality notes: the kinematic estimate's (how far the walking speed is measured) first
     ctx.metrics["gait"]["notes"][:0] = ctx.metrics.get("kinematics", {}).get("notes", [])
+    for v in ctx.arrays.values():  # what the analysis read of the file goes back to it
+        release(v)
 
 
 def _render(ctx: Context, progress: StageProgress) -> None:

@@ -14,7 +14,7 @@ import zipfile
 from collections.abc import Iterator, Mapping
 from dataclasses import dataclass, field, fields
 from pathlib import Path
-from typing import Any
+from typing import IO, Any
 
 import numpy as np
 
@@ -23,6 +23,9 @@ RESULT_NAME = "result.npz"  # the run artifact's name in the store and the API
 # root's global), joint_pos T×24×3 (m, world), torque T×23×3 (N·m), grf T×2×3 (N per foot),
 # contact T×2 (0/1), source T (0 simulated, 1 recovered by the kinematic estimate)
 FRAME_FIELDS = ("root_pos", "joint_quat", "joint_pos", "torque", "grf", "contact", "source")
+FRAME_SHAPES: dict[str, tuple[int, ...]] = {  # their trailing shapes, by name
+    "root_pos": (3,), "joint_quat": (24, 4), "joint_pos": (24, 3), "torque": (23, 3),
+    "grf": (2, 3), "contact": (2,), "source": ()}
 REQUIRED = ("fps", "root_pos", "joint_quat", "joint_pos")
 SCALARS = ("fps", "subject_height_m", "subject_mass_kg")
 
@@ -166,7 +169,7 @@ class Result(Mapping[str, np.ndarray]):
         """Write the archive to `path` atomically; returns the path."""
         from services.atomic import atomic_write
 
-        return atomic_write(Path(path), lambda f: np.savez_compressed(f, **dict(self)))
+        return atomic_write(Path(path), lambda f: write_archive(f, self))
 
     @classmethod
     def load(cls, source: Path | bytes) -> Result:
@@ -188,3 +191,25 @@ class Result(Mapping[str, np.ndarray]):
 
 
 _NAMES = tuple(f.name for f in fields(Result) if f.name != "extra")
+CHUNK_BYTES = 4 << 20  # what the archive writer reads of an array at a time
+
+
+def write_archive(f: IO[bytes], arrays: Mapping[str, np.ndarray]) -> None:
+    """The arrays as a compressed numpy archive (what np.savez_compressed writes), each
+    streamed CHUNK_BYTES of rows at a time; the rows written are released where they are a
+    ResultSpill's memory map, so a spilled RESULT is never resident whole."""
+    from services.result_spill import release
+
+    with zipfile.ZipFile(f, mode="w", compression=zipfile.ZIP_DEFLATED, allowZip64=True) as z:
+        for name, value in arrays.items():
+            arr = np.asanyarray(value)
+            with z.open(f"{name}.npy", "w", force_zip64=True) as member:
+                if arr.ndim == 0 or not arr.flags.c_contiguous:
+                    np.lib.format.write_array(member, arr, allow_pickle=False)
+                    continue
+                np.lib.format.write_array_header_1_0(
+                    member, np.lib.format.header_data_from_array_1_0(arr))
+                rows = max(1, CHUNK_BYTES // max(1, arr[0].nbytes))
+                for a in range(0, arr.shape[0], rows):
+                    member.write(memoryview(arr[a : a + rows]).cast("B"))
+                    release(arr[a : a + rows])

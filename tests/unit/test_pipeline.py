@@ -2,10 +2,12 @@
 
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from services import pipeline
 from services.result import Result
+from services.result_spill import _mapping_of
 from services.sensors.example import standing_session
 from services.sensors.format import write_session
 
@@ -19,8 +21,11 @@ def test_process_runs_only_the_stages_asked_for(tmp_path: Path) -> None:
     assert "dynamics" not in seen and "render" not in seen
     assert isinstance(out.arrays, Result) and "torque" not in out.arrays
     assert out.arrays.num_frames == 120 and "gait" in out.metrics
+    # the per-frame arrays are a temporary file's, mapped, not whole-session buffers
+    assert all(_mapping_of(out.arrays[k]) is not None for k in out.arrays.frames())
     back = Result.load(out.save(tmp_path / "result.npz"))
     assert set(back) == set(out.arrays)
+    assert all(np.array_equal(back[k], out.arrays[k]) for k in back)
 
 
 def test_an_unknown_stage_is_named() -> None:

@@ -165,6 +165,29 @@ def test_the_sink_gets_each_frame_once_in_order(walk):
         rollout_windows(bad, T, net, sink)
 
 
+def test_a_spilled_rollout_is_the_collected_one(walk):
+    """The pipeline's sink, a ResultSpill over a kinematic baseline, ends with what Collect
+    filling that baseline in memory does (the frames overwritten, the untouched kept)."""
+    from services.dynamics.rollout import Collect
+    from services.result_spill import ResultSpill
+
+    torch.manual_seed(0)
+    net = DynamicsNet(ActorCritic(OBS_DIM, 69, hidden=(32,)), Discriminator(hidden=(16,)),
+                      zero_residual=True)
+    T = walk.num_frames
+    base = {"root_pos": np.full((T, 3), 2.0, np.float32),
+            "contact": np.ones((T, 2), np.float32)}
+    spill = ResultSpill(T)
+    spill(0, base)
+    collected = Collect(T, {k: v.copy() for k, v in base.items()})
+    for sink in (spill, collected):
+        rollout_windows(reference_windows(walk, spans(T, *LAYOUT)), T, net, sink)
+    got = spill.arrays()
+    assert set(got) == set(FRAME_FIELDS)
+    for k in FRAME_FIELDS:
+        assert np.array_equal(got[k], collected.a[k]), k
+
+
 def test_a_spilled_estimate_is_the_estimate(synth_dir: Path) -> None:
     from services.kinematics.infer import FrameSpill, estimate_stream
     from services.sensors.format import read_session
