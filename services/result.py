@@ -204,12 +204,13 @@ def write_archive(f: IO[bytes], arrays: Mapping[str, np.ndarray]) -> None:
         for name, value in arrays.items():
             arr = np.asanyarray(value)
             with z.open(f"{name}.npy", "w", force_zip64=True) as member:
-                if arr.ndim == 0 or not arr.flags.c_contiguous:
+                if arr.ndim == 0 or arr.dtype.hasobject:
                     np.lib.format.write_array(member, arr, allow_pickle=False)
                     continue
-                np.lib.format.write_array_header_1_0(
-                    member, np.lib.format.header_data_from_array_1_0(arr))
+                header = np.lib.format.header_data_from_array_1_0(arr)
+                header["fortran_order"] = False  # the rows are written in C order
+                np.lib.format.write_array_header_1_0(member, header)
                 rows = max(1, CHUNK_BYTES // max(1, arr[0].nbytes))
                 for a in range(0, arr.shape[0], rows):
-                    member.write(memoryview(arr[a : a + rows]).cast("B"))
+                    member.write(np.ascontiguousarray(arr[a : a + rows]).data.cast("B"))
                     release(arr[a : a + rows])

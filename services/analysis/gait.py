@@ -47,6 +47,7 @@ from services.body.skeleton import (
     TEMPLATE_HEIGHT_M,
 )
 from services.result import SubjectSize
+from services.result_spill import row_chunks
 from services.signals import GRAVITY, contact_runs
 
 CYCLE_SAMPLES = 101
@@ -121,7 +122,7 @@ def _check(arrays: Mapping[str, Any]) -> dict[str, np.ndarray]:
     if T < 3:
         raise ValueError(f"gait analysis needs at least 3 frames, got {T}")
     for k in ("root_pos", "joint_quat", "contact"):
-        if not np.isfinite(a[k]).all():
+        if not all(np.isfinite(c).all() for c in row_chunks(a[k])):
             raise ValueError(f"{k} has non-finite values")
     return a
 
@@ -293,7 +294,10 @@ def _curves(a: dict[str, np.ndarray], fps: float, strides: list[Stride],
                     cyc = [_cycle(angles[joint][side][:, c], fps, st) for st in mine]
                 curves[joint][comp][side] = _mean_sd(cyc)
     moments = None
-    if "torque" in a and mass is not None and np.abs(a["torque"]).max() > 0:
+    # a stretch at a time (a spilled RESULT's torques are not made resident whole); NaN
+    # anywhere still gives no moments
+    if "torque" in a and mass is not None and np.max(
+            [np.abs(c).max() for c in row_chunks(a["torque"])]) > 0:
         m = ca.joint_moments(a["torque"], local, mass)
         simulated = a["source"] < 0.5 if "source" in a else np.ones(local.shape[0], bool)
         moments = {}

@@ -82,6 +82,19 @@ def test_released_pages_leave_resident_memory_and_read_back() -> None:
     release(np.ones(1000))  # not a spill's: nothing to do
 
 
+@pytest.mark.skipif(not Path("/proc/self/status").exists(), reason="needs Linux /proc")
+def test_one_joints_series_is_read_without_the_others() -> None:
+    frames = 40_000
+    spill = ResultSpill(frames)
+    spill(0, {"joint_quat": np.arange(frames * 96, dtype=np.float64).reshape(frames, 24, 4)})
+    quat = spill.arrays()["joint_quat"]
+    before = _resident_file_kib()
+    knee = np.array(quat[:, 4])  # one joint of 24
+    assert _resident_file_kib() - before < 2.5 / 24 * quat.nbytes / 1024
+    assert np.array_equal(knee, (np.arange(frames)[:, None] * 96 + 16 + np.arange(4)))
+    release(quat)
+
+
 def test_the_archive_is_written_a_chunk_at_a_time(monkeypatch: pytest.MonkeyPatch) -> None:
     rng = np.random.default_rng(1)
     T = 1500  # source (4 B a frame) too spans chunks
