@@ -20,7 +20,7 @@ from typing import Any
 import numpy as np
 
 from services.result import Result, SubjectSize
-from services.result_spill import ResultSpill, release
+from services.result.spill import ResultSpill, release
 
 Progress = Callable[[str, float], None]
 StageProgress = Callable[[float], None]

@@ -47,7 +47,7 @@ from services.body.skeleton import (
     TEMPLATE_HEIGHT_M,
 )
 from services.result import SubjectSize
-from services.result_spill import row_chunks
+from services.result.spill import row_chunks
 from services.signals import GRAVITY, contact_runs
 
 CYCLE_SAMPLES = 101

@@ -7,7 +7,7 @@ import pytest
 
 from services import pipeline
 from services.result import Result
-from services.result_spill import _mapping_of
+from services.result.spill import _mapping_of
 from services.sensors.example import standing_session
 from services.sensors.format import write_session
 

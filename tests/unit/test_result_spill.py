@@ -1,4 +1,4 @@
-"""The RESULT's per-frame arrays in a temporary file (services.result_spill): chunks written in
+"""The RESULT's per-frame arrays in a temporary file (services.result.spill): chunks written in
 any order read back exactly, bad chunks are refused by name, released pages leave resident
 memory, and the archive writer streams a spilled RESULT a chunk at a time into the archive
 np.savez_compressed writes."""
@@ -13,9 +13,9 @@ import numpy as np
 import pytest
 
 import services.result as result_module
-from services import result_spill
 from services.result import FRAME_FIELDS, FRAME_SHAPES, Result
-from services.result_spill import ResultSpill, release
+from services.result import spill as result_spill
+from services.result.spill import ResultSpill, release
 
 
 def _chunk(rng: np.random.Generator, n: int) -> dict[str, np.ndarray]:

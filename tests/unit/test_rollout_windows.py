@@ -169,7 +169,7 @@ def test_a_spilled_rollout_is_the_collected_one(walk):
     """The pipeline's sink, a ResultSpill over a kinematic baseline, ends with what Collect
     filling that baseline in memory does (the frames overwritten, the untouched kept)."""
     from services.dynamics.rollout import Collect
-    from services.result_spill import ResultSpill
+    from services.result.spill import ResultSpill
 
     torch.manual_seed(0)
     net = DynamicsNet(ActorCritic(OBS_DIM, 69, hidden=(32,)), Discriminator(hidden=(16,)),

@@ -198,7 +198,7 @@ def write_archive(f: IO[bytes], arrays: Mapping[str, np.ndarray]) -> None:
     """The arrays as a compressed numpy archive (what np.savez_compressed writes), each
     streamed CHUNK_BYTES of rows at a time; the rows written are released where they are a
     ResultSpill's memory map, so a spilled RESULT is never resident whole."""
-    from services.result_spill import release
+    from services.result.spill import release
 
     with zipfile.ZipFile(f, mode="w", compression=zipfile.ZIP_DEFLATED, allowZip64=True) as z:
         for name, value in arrays.items():
