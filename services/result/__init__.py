@@ -68,7 +68,9 @@ class Result(Mapping[str, np.ndarray]):
     """The arrays of one run, as written (dtypes kept: float32 frames, float64 scalars).
 
     fps, subject_height_m and subject_mass_kg are 0-d arrays; `extra` holds further 0-d
-    diagnostics the stages add (e.g. the QP base's qp_control_s), kept as written.
+    diagnostics the stages add (e.g. the QP base's qp_control_s), kept as written. The
+    per-frame arrays of a processed run are read-only views of a temporary file
+    (services.result.spill), resident only where read.
     """
 
     fps: np.ndarray

@@ -58,7 +58,7 @@ spec:
             requests:
               cpu: "1"
               memory: 640Mi
-            limits:  # a 30 min session peaks at 0.72 GiB (grip bench process --minutes 30)
+            limits:  # a 30 min session peaks at 0.5 GiB (grip bench process --minutes 30)
               cpu: "1"
               memory: 3Gi
           securityContext:
@@ -76,5 +76,6 @@ spec:
           emptyDir:
             sizeLimit: 256Mi
         - name: tmp  # the session and the result archive while they move to and from S3, and
-          emptyDir:  # KinematicsNet's spilled outputs; 30 min: 175 MiB, 87 MiB and ~106 MiB
+          emptyDir:  # KinematicsNet's spilled outputs and the RESULT's per-frame arrays (mapped);
+            # 30 min: 175 MiB, 87 MiB, ~106 MiB and ~103 MiB
             sizeLimit: 2Gi
