@@ -125,8 +125,10 @@ class Result(Mapping[str, np.ndarray]):
         return SubjectSize(self.height_m, self.mass_kg)
 
     def frames(self) -> dict[str, np.ndarray]:
-        """The per-frame arrays present, as contiguous float32 (what the store keeps)."""
-        return {n: np.ascontiguousarray(self[n], dtype=np.float32)
+        """The per-frame arrays present, float32 (what the store keeps), as they are held:
+        views of a spilled RESULT are not copied (the store takes them a chunk of rows at a
+        time)."""
+        return {n: self[n] if self[n].dtype == np.float32 else self[n].astype(np.float32)
                 for n in FRAME_FIELDS if n in self}
 
     # --- building, checking, the file
@@ -212,7 +214,8 @@ def write_archive(f: IO[bytes], arrays: Mapping[str, np.ndarray]) -> None:
                 header = np.lib.format.header_data_from_array_1_0(arr)
                 header["fortran_order"] = False  # the rows are written in C order
                 np.lib.format.write_array_header_1_0(member, header)
-                rows = max(1, CHUNK_BYTES // max(1, arr[0].nbytes))
+                row = arr.itemsize * int(np.prod(arr.shape[1:], dtype=np.int64))
+                rows = max(1, CHUNK_BYTES // max(1, row))
                 for a in range(0, arr.shape[0], rows):
                     member.write(np.ascontiguousarray(arr[a : a + rows]).data.cast("B"))
                     release(arr[a : a + rows])

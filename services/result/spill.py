@@ -57,11 +57,14 @@ class ResultSpill:
             if name not in self.shapes:
                 raise ValueError(f"{name!r} is not a per-frame RESULT array "
                                  f"({', '.join(self.shapes)})")
+            if np.ndim(value) == 0:  # (ascontiguousarray would make it one frame)
+                raise ValueError(f"{name} chunk is a scalar; give frames × "
+                                 f"{self.shapes[name]}")
             data = np.ascontiguousarray(value, dtype=DTYPE)
-            n = data.shape[0] if data.ndim else 0
+            n = data.shape[0]
             if data.shape[1:] != self.shapes[name] or not 0 <= start <= self.num_frames - n:
                 raise ValueError(f"{name} chunk of shape {data.shape} at frame {start} does not "
-                                 f"fit ({self.num_frames}, {self.shapes[name]})")
+                                 f"fit {(self.num_frames, *self.shapes[name])}")
             if len(self.shapes[name]) == 2:  # (n, J, C): each joint's rows into its block
                 block = self.num_frames * self._row_bytes(name) // self.shapes[name][0]
                 for j in range(self.shapes[name][0]):
@@ -96,8 +99,8 @@ def release(array: np.ndarray) -> None:
     also those of the elements between, which are read back when touched); any other array
     is left as it is."""
     m = _mapping_of(array)
-    if m is None or array.size == 0:
-        return
+    if m is None or array.size == 0 or not hasattr(mmap, "MADV_DONTNEED"):
+        return  # (no madvise on this platform: the pages stay until unmapped)
     lo = hi = array.ctypes.data - np.frombuffer(m, np.uint8, 1).ctypes.data
     for n, stride in zip(array.shape, array.strides, strict=True):
         lo, hi = (lo + (n - 1) * stride, hi) if stride < 0 else (lo, hi + (n - 1) * stride)

@@ -6,6 +6,7 @@ import numpy as np
 from sqlalchemy import delete, select
 from sqlalchemy.orm import Session
 
+from services.result.spill import release
 from services.store.models import RunFrames
 
 CHUNK_FRAMES = 300  # 5 s at 60 Hz
@@ -43,6 +44,9 @@ def replace_frames(db: Session, run_id: int, arrays: dict[str, np.ndarray],
         db.flush()
         for row in rows:
             db.expunge(row)
+        span = slice(starts[first], min(starts[first] + batch * chunk, frames))
+        for a in arrays.values():  # a spilled RESULT's pages of this batch go back
+            release(a[span])
     return len(starts)
 
 

@@ -31,7 +31,8 @@ def test_save_and_load_keep_every_array_as_written(tmp_path: Path) -> None:
     assert back.height_m is None and "torque" not in back and back.get("torque") is None
     frames = back.frames()
     assert list(frames) == [k for k in FRAME_FIELDS if k in a]
-    assert all(f.dtype == np.float32 and f.flags.c_contiguous for f in frames.values())
+    assert all(f.dtype == np.float32 for f in frames.values())
+    assert all(np.array_equal(frames[k], a[k].astype(np.float32)) for k in frames)
 
 
 @pytest.mark.parametrize(("change", "message"), [

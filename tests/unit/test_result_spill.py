@@ -38,8 +38,7 @@ def test_chunks_in_any_order_read_back_as_float32() -> None:
     spill(0, {"torque": whole["torque"][:100]})
     for k, v in spill.arrays().items():
         assert v.dtype == np.float32 and not v.flags.writeable
-        assert np.array_equal(v, v.astype(np.float32)) and np.array_equal(
-            v, whole[k].astype(np.float32)), k
+        assert np.array_equal(v, whole[k].astype(np.float32)), k
     only = ResultSpill(5)
     only(0, {"root_pos": np.ones((5, 3))})
     assert set(only.arrays()) == {"root_pos"}
@@ -53,15 +52,30 @@ def test_a_chunk_that_does_not_fit_is_named() -> None:
         spill(8, {"joint_pos": np.zeros((4, 24, 3))})
     with pytest.raises(ValueError, match=r"grf chunk of shape \(4, 3\)"):
         spill(0, {"grf": np.zeros((4, 3))})
+    with pytest.raises(ValueError, match="source chunk is a scalar"):
+        spill(10, {"source": np.float32(1.0)})
     with pytest.raises(ValueError, match="num_frames=0"):
         ResultSpill(0)
 
 
+def test_an_array_with_no_rows_is_archived_as_numpy_writes_it() -> None:
+    empty = {"joint_pos": np.zeros((0, 24, 3), np.float32), "fps": np.array(60.0)}
+    buf = io.BytesIO()
+    result_module.write_archive(buf, empty)
+    back = np.load(io.BytesIO(buf.getvalue()))
+    assert back["joint_pos"].shape == (0, 24, 3) and float(back["fps"]) == 60.0
+
+
 def _resident_file_kib() -> int:
+    """Resident pages of mapped files (RssFile), and of a tmpfs /tmp's (RssShmem)."""
+    fields = {}
     for line in Path("/proc/self/status").read_text().splitlines():
-        if line.startswith("RssFile:"):
-            return int(line.split()[1])
-    pytest.skip("no RssFile in /proc/self/status")
+        key, _, value = line.partition(":")
+        if key in ("RssFile", "RssShmem"):
+            fields[key] = int(value.split()[0])
+    if "RssFile" not in fields:
+        pytest.skip("no RssFile in /proc/self/status")
+    return sum(fields.values())
 
 
 @pytest.mark.skipif(not Path("/proc/self/status").exists(), reason="needs Linux /proc")

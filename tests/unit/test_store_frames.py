@@ -37,3 +37,26 @@ def test_frames_are_written_in_batches_and_read_back() -> None:
         assert np.array_equal(read_frames(db, 7, layout(b), 0, 250)["root_pos"], b["root_pos"])
         with pytest.raises(ValueError, match="batch=0"):
             replace_frames(db, 7, b, batch=0)
+
+
+def test_a_spilled_results_views_are_stored_as_they_are_and_handed_back(monkeypatch) -> None:
+    """The RESULT spill's read-only, joint-by-joint views go in without a whole copy, and each
+    flushed batch's rows are handed back to the spill."""
+    from services.result.spill import ResultSpill
+    from services.store import frames as store_frames
+
+    T = 1050
+    spill = ResultSpill(T)
+    a = _arrays(T)
+    spill(0, a)
+    views = spill.arrays()
+    assert not views["joint_quat"].flags.c_contiguous and not views["root_pos"].flags.writeable
+    released: list[int] = []
+    monkeypatch.setattr(store_frames, "release", lambda x: released.append(x.shape[0]))
+    engine = create_engine("sqlite://")
+    Base.metadata.create_all(engine, tables=[RunFrames.__table__])
+    with Session(engine) as db:
+        assert replace_frames(db, 3, views, chunk=100, batch=4) == 11
+        back = read_frames(db, 3, layout(views), 0, T)
+    assert all(np.array_equal(back[k], a[k]) for k in a)
+    assert released == [400] * 3 + [400] * 3 + [250] * 3  # three batches × three arrays
