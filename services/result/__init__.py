@@ -202,7 +202,7 @@ def write_archive(f: IO[bytes], arrays: Mapping[str, np.ndarray]) -> None:
     """The arrays as a compressed numpy archive (what np.savez_compressed writes), each
     streamed CHUNK_BYTES of rows at a time; the rows written are released where they are a
     ResultSpill's memory map, so a spilled RESULT is never resident whole."""
-    from services.result.spill import release
+    from services.result.spill import row_chunks
 
     with zipfile.ZipFile(f, mode="w", compression=zipfile.ZIP_DEFLATED, allowZip64=True) as z:
         for name, value in arrays.items():
@@ -216,6 +216,5 @@ def write_archive(f: IO[bytes], arrays: Mapping[str, np.ndarray]) -> None:
                 np.lib.format.write_array_header_1_0(member, header)
                 row = arr.itemsize * int(np.prod(arr.shape[1:], dtype=np.int64))
                 rows = max(1, CHUNK_BYTES // max(1, row))
-                for a in range(0, arr.shape[0], rows):
-                    member.write(np.ascontiguousarray(arr[a : a + rows]).data.cast("B"))
-                    release(arr[a : a + rows])
+                for chunk in row_chunks(arr, rows):
+                    member.write(np.ascontiguousarray(chunk).data.cast("B"))
