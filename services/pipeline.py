@@ -244,7 +244,8 @@ def process(session_path: Path, on_progress: Progress | None = None,
     timings = _run_stages(ctx, names, on_progress, cancelled)
     ctx.metrics["timings_s"] = timings
     return PipelineResult(arrays=Result.from_arrays(ctx.arrays), metrics=ctx.metrics,
-                          timings=timings, model_version=model_version(get_settings().weights_dir))
+                          timings=timings, model_version=model_version(
+                              get_settings().weights_dir, get_settings().dynamics_base))
 
 
 def render_result(arrays: Mapping[str, np.ndarray], video: Path,

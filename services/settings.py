@@ -28,7 +28,8 @@ class Settings(BaseSettings):
     torch_threads: int = 0  # 0: torch's default
     fps: float = 60.0
     # the physics stage's base: "qp", the whole-body inverse-dynamics QP (dynamics/wbc.py)
-    # with zero residual; "policy", DynamicsNet on the PD balance base it was trained with
+    # with the QP-base lineage's residual policy (dynamics_qp.pt); "policy", DynamicsNet on
+    # the PD balance base it was trained with (dynamics.pt)
     dynamics_base: Literal["qp", "policy"] = "qp"
     realdata_dir: Path = ROOT.parent / "shared" / "realdata"  # real gait-lab recordings
 

@@ -184,7 +184,8 @@ def eval_lab(
         _eval_windows(recs, window, kinematics, out, old, as_json)
         return
     rows = vl.evaluate(recs)
-    md = markdown(rows, model_version(get_settings().weights_dir))
+    settings = get_settings()
+    md = markdown(rows, model_version(settings.weights_dir, settings.dynamics_base))
     if lw.section_of(old):
         md = lw.with_section(md, lw.section_of(old))
     out.parent.mkdir(parents=True, exist_ok=True)
@@ -212,7 +213,7 @@ def _eval_windows(recs: list, window: float, kinematics: Path | None, out: Path,
     except (ValueError, FileNotFoundError) as e:
         raise _fail(str(e)) from e
     version = (f"kinematics file {kinematics.name}" if kinematics
-               else model_version(get_settings().weights_dir))
+               else model_version(get_settings().weights_dir, get_settings().dynamics_base))
     section = lw.markdown_section(rows, synth, window, version)
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(lw.with_section(old, section))

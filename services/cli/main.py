@@ -255,7 +255,7 @@ def eval_dynamics(
     masked = _weights("kinematics_nopressure.pt")
     models = Models(kinematics=load_model(_weights("kinematics.pt")),
                     kinematics_masked=load_model(masked) if masked.exists() else None,
-                    dynamics=DynamicsNet.load(_weights("dynamics.pt")),
+                    dynamics=DynamicsNet.load(_weights("dynamics_qp.pt"), wbc=True),
                     pd_only=DynamicsNet.load(_weights("dynamics.pt"), zero_residual=True),
                     qp_base=DynamicsNet.load(_weights("dynamics.pt"), zero_residual=True,
                                              wbc=True))
@@ -264,7 +264,7 @@ def eval_dynamics(
     if record:
         from services.weights.manifest import update_entry
 
-        update_entry(_weights(""), "dynamics", {"evaluation": {"data": str(data), **table}})
+        update_entry(_weights(""), "dynamics_qp", {"evaluation": {"data": str(data), **table}})
     if markdown_out:
         markdown_out.write_text(md + "\n")
     typer.echo(json.dumps(table, indent=2) if as_json else md)

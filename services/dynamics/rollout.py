@@ -40,7 +40,7 @@ from services.dynamics.policy import ActorCritic
 from services.dynamics.reference import Reference
 from services.dynamics.state_difference import SimState
 from services.dynamics.wbc import WholeBodyController
-from services.dynamics.wbc_config import ACTION_DIM, ZERO_RESIDUAL, WbcResidual
+from services.dynamics.wbc_config import ACTION_DIM, QP_BASE_VERSION, ZERO_RESIDUAL, WbcResidual
 from services.dynamics.wbc_env import QP_BOUNDS, ResidualBounds, qp_start_state
 from services.dynamics.windows import Span, Window, reference_windows
 from services.motion.soles import sole_world
@@ -133,6 +133,12 @@ class DynamicsNet:
                                  "zero_residual=True")
             if "residual_bounds" not in ck:
                 raise ValueError(f"{path} is a QP-base policy without its residual_bounds")
+            version = ck.get("train", {}).get("config", {}).get("qp_base_version")
+            if version != QP_BASE_VERSION:  # a residual learned around another base
+                raise ValueError(f"{path} was trained on QP base version {version}; this "
+                                 f"controller is version {QP_BASE_VERSION}: train it on this "
+                                 "base (warm start with --init-from) or load it with "
+                                 "zero_residual=True")
             bounds = ResidualBounds.from_dict(ck["residual_bounds"])
         return cls(policy, disc, zero_residual, name=path.name, control=control,
                    qp_bounds=bounds)
@@ -184,17 +190,20 @@ class _NumpyActor:
 
 
 @lru_cache(maxsize=4)
-def shipped_dynamics(name: str = "dynamics.pt", base: str | None = None) -> DynamicsNet:
-    """The DynamicsNet shipped in the weights directory (loaded once per process), on the
-    base `base` ("qp" or "policy"; None: settings.dynamics_base)."""
+def shipped_dynamics(base: str | None = None) -> DynamicsNet:
+    """The DynamicsNet shipped in the weights directory (loaded once per process) on the base
+    `base` (None: settings.dynamics_base): "qp", the QP-base lineage's residual policy
+    (dynamics_qp.pt) on the whole-body QP; "policy", DynamicsNet on the PD balance base it
+    was trained with (dynamics.pt)."""
     from services.settings import get_settings
 
     settings = get_settings()
     base = base or settings.dynamics_base
-    if base not in ("qp", "policy"):
-        raise ValueError(f"dynamics base {base!r} is not 'qp' or 'policy'")
-    qp = base == "qp"
-    return DynamicsNet.load(settings.weights_dir / name, zero_residual=qp, wbc=qp)
+    if base == "qp":
+        return DynamicsNet.load(settings.weights_dir / "dynamics_qp.pt", wbc=True)
+    if base == "policy":
+        return DynamicsNet.load(settings.weights_dir / "dynamics.pt")
+    raise ValueError(f"dynamics base {base!r} is not 'qp' or 'policy'")
 
 
 def _window(inputs: list[dict[str, np.ndarray]]) -> np.ndarray:

@@ -10,7 +10,8 @@ from typing import Any
 from services.atomic import atomic_write
 
 MANIFEST_NAME = "manifest.json"
-PIPELINE_MODELS = ("kinematics", "dynamics")  # the checkpoints a processing run uses
+# the checkpoints a processing run uses, per physics base (settings.dynamics_base)
+PIPELINE_MODELS = {"qp": ("kinematics", "dynamics_qp"), "policy": ("kinematics", "dynamics")}
 
 
 def manifest_path(weights_dir: Path) -> Path:
@@ -37,9 +38,12 @@ def update_entry(weights_dir: Path, name: str, entry: dict[str, Any]) -> dict[st
     return current
 
 
-def model_version(weights_dir: Path) -> str:
-    """A version string naming the shipped checkpoints, e.g. 'kinematics@3a9f…+dynamics@…'."""
+def model_version(weights_dir: Path, base: str = "qp") -> str:
+    """A version string naming the checkpoints a run on physics base `base` uses, e.g.
+    'kinematics@3a9f…+dynamics_qp@…'."""
+    if base not in PIPELINE_MODELS:
+        raise ValueError(f"dynamics base {base!r} is not one of {sorted(PIPELINE_MODELS)}")
     models = read_manifest(weights_dir).get("models", {})
-    parts = [f"{n}@{models[n].get('sha256', 'none')[:10]}" for n in PIPELINE_MODELS
+    parts = [f"{n}@{models[n].get('sha256', 'none')[:10]}" for n in PIPELINE_MODELS[base]
              if n in models]
     return "+".join(parts) or "untrained"

@@ -33,7 +33,8 @@ PG_ADMIN = "postgresql://postgres@127.0.0.1:5432/test"
 REDIS = "redis://127.0.0.1:6379/13"
 WEIGHTS_DIR = Path(os.environ.get("GRIP_WEIGHTS_DIR") or Settings().weights_dir)
 # what a run that succeeds needs: the shipped checkpoints of the pipeline's networks
-MISSING_WEIGHTS = [n for n in ("kinematics.pt", "dynamics.pt") if not (WEIGHTS_DIR / n).exists()]
+MISSING_WEIGHTS = [n for n in ("kinematics.pt", "dynamics.pt", "dynamics_qp.pt")
+                   if not (WEIGHTS_DIR / n).exists()]
 needs_weights = pytest.mark.skipif(bool(MISSING_WEIGHTS),
                                    reason=f"no {', '.join(MISSING_WEIGHTS)} in {WEIGHTS_DIR}")
 FAST = {  # short intervals so that recovery paths finish within a test

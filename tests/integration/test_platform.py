@@ -56,7 +56,9 @@ def test_upload_runs_to_success_with_live_progress(stack: Stack, processed: Proc
     assert progress == sorted(progress) and progress[-1] == 1.0
     seen = {e["stage"] for name, e in events if name == "progress" and e["stage"]}
     assert seen <= set(stage_names()) | {"done"}
-    assert run["model_version"] == model_version(Settings().weights_dir)
+    assert run["model_version"] == model_version(Settings().weights_dir,
+                                                 Settings().dynamics_base)
+    assert "dynamics_qp@" in run["model_version"]  # the QP base's residual policy runs
     assert set(run["timings"]) == set(stage_names())
     assert run["attempt"] == 1 and stack.worker_host(run["id"])
     assert "worker_host" not in run  # which machine and process ran it is not the caller's

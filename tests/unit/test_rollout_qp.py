@@ -16,7 +16,7 @@ from services.dynamics.policy import ActorCritic
 from services.dynamics.reference import Reference
 from services.dynamics.rollout import DynamicsNet, rollout
 from services.dynamics.wbc import WholeBodyController
-from services.dynamics.wbc_config import ACTION_DIM, WbcResidual
+from services.dynamics.wbc_config import ACTION_DIM, QP_BASE_VERSION, WbcResidual
 from services.dynamics.wbc_env import QP_BOUNDS
 from services.motion.procedural import generate_motion
 
@@ -28,7 +28,8 @@ def ref() -> Reference:
     return Reference.from_motion(generate_motion(11, 1.5), name="walk")
 
 
-def _save(path: Path, zero_mean: bool, bounds: bool = True, act_dim: int = ACTION_DIM) -> Path:
+def _save(path: Path, zero_mean: bool, bounds: bool = True, act_dim: int = ACTION_DIM,
+          version: int = QP_BASE_VERSION) -> Path:
     torch.manual_seed(3)
     policy = ActorCritic(OBS_DIM, act_dim, hidden=(16,), max_residual=1.0)
     with torch.no_grad():
@@ -39,7 +40,8 @@ def _save(path: Path, zero_mean: bool, bounds: bool = True, act_dim: int = ACTIO
                 p.normal_(0.0, 0.3)
     disc = Discriminator(hidden=(8,))
     ck = {"kind": "dynamics", "policy_config": policy.config, "policy": policy.state_dict(),
-          "disc_config": disc.config, "disc": disc.state_dict(), "controller": QP.as_dict()}
+          "disc_config": disc.config, "disc": disc.state_dict(), "controller": QP.as_dict(),
+          "train": {"config": {"qp_base_version": version}}}
     if bounds:
         ck["residual_bounds"] = QP_BOUNDS.as_dict()
     torch.save(ck, path)
@@ -89,6 +91,11 @@ def test_qp_checkpoints_that_cannot_drive_the_qp_are_refused(tmp_path):
         DynamicsNet.load(_save(tmp_path / "a.pt", zero_mean=True, bounds=False))
     with pytest.raises(ValueError, match="no policy for the QP base"):
         DynamicsNet.load(_save(tmp_path / "b.pt", zero_mean=True, act_dim=69))
+    # a residual learned around another version of the base
+    old = _save(tmp_path / "old.pt", zero_mean=True, version=QP_BASE_VERSION - 1)
+    with pytest.raises(ValueError, match=f"trained on QP base version {QP_BASE_VERSION - 1}"):
+        DynamicsNet.load(old)
+    assert DynamicsNet.load(old, zero_residual=True).zero_residual
     # a PD-base policy has no QP residual: only its zero-residual base runs on the QP
     policy, disc = ActorCritic(OBS_DIM, 69, hidden=(8,)), Discriminator(hidden=(8,))
     pd = tmp_path / "pd.pt"
