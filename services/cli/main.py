@@ -284,7 +284,7 @@ def bench_dynamics(
     where = f"; QP build + solve {100 * r['qp_share']:.0f} % of the time" if qp else ""
     typer.echo(f"rollout{' (QP base)' if qp else ''}: {r['realtime_factor']:.1f}x real time "
                f"({r['frames_per_s']:.0f} frames/s, {r['seconds']:.0f} s session, one core"
-               f"{where})")
+               f"{where}); by CPU time {r['cpu_realtime_factor']:.1f}x ({r['cpu_s']:.3f} s)")
 
 
 @bench_app.command("kinematics")

@@ -55,34 +55,46 @@ def _corners(ankle: np.ndarray, fwd: np.ndarray, local: np.ndarray) -> np.ndarra
     return ankle + local[:, :1] * fwd + local[:, 1:] * lat
 
 
-def _hull(points: np.ndarray) -> np.ndarray:
-    """Counter-clockwise convex hull (monotone chain) of a few points (n, 2)."""
-    pts = sorted(map(tuple, points))
-
-    def half(seq: list[tuple[float, float]]) -> list[tuple[float, float]]:
-        out: list[tuple[float, float]] = []
-        for q in seq:
-            while len(out) >= 2 and ((out[-1][0] - out[-2][0]) * (q[1] - out[-2][1])
-                                     - (out[-1][1] - out[-2][1]) * (q[0] - out[-2][0])) <= 0:
-                out.pop()
-            out.append(q)
-        return out
-
-    lower, upper = half(pts), half(pts[::-1])
-    return np.array(lower[:-1] + upper[:-1])
+# ordered pairs (i, j), i != j, of the corners of one sole (4) or of two (8)
+_PAIRS = {k: np.array([(i, j) for i in range(k) for j in range(k) if i != j])
+          for k in (4, 8)}
 
 
-def _project(point: np.ndarray, poly: np.ndarray) -> np.ndarray:
-    """The nearest point (2,) of a convex polygon (vertices (n, 2), any order) to `point`."""
-    hull = _hull(poly)
-    a = hull
-    e = np.roll(hull, -1, axis=0) - hull
-    rel = point - a
-    if np.all(e[:, 0] * rel[:, 1] - e[:, 1] * rel[:, 0] >= 0.0):  # inside (left of every edge)
-        return point
-    u = np.clip((rel * e).sum(axis=1) / np.maximum((e * e).sum(axis=1), 1e-12), 0.0, 1.0)
-    q = a + u[:, None] * e
-    return q[int(np.argmin(((q - point) ** 2).sum(axis=1)))]
+def _project(points: np.ndarray, polys: np.ndarray) -> np.ndarray:
+    """The nearest points (n, 2) of the convex hulls of polygons (n, k, 2) (vertices in any
+    order) to `points` (n, 2), all frames at once. The hull's counter-clockwise edges are the
+    vertex pairs (i, j) with every other vertex on the left of i → j or on the segment itself
+    (a vertex on the line beyond it makes the longer pair the edge; a repeated vertex counts
+    once). A point on the left of every edge is inside and stays; any other goes to the
+    nearest point of the nearest edge, a tie going to the edge met first counter-clockwise
+    from the hull's lowest-leftmost vertex (where a monotone-chain hull starts)."""
+    i, j = _PAIRS[polys.shape[1]].T
+    a = polys[:, i]  # (n, P, 2): each pair's start and direction
+    e = polys[:, j] - a
+    rel_v = polys[:, None, :, :] - a[:, :, None, :]  # (n, P, k, 2)
+    cross_v = e[..., None, 0] * rel_v[..., 1] - e[..., None, 1] * rel_v[..., 0]
+    ee = (e * e).sum(axis=2)
+    along = (rel_v * e[..., None, :]).sum(axis=3)
+    on_segment = (cross_v == 0.0) & (along >= 0.0) & (along <= ee[..., None])
+    # a vertex repeated (exactly) counts once: its later copies start and end no edge
+    k = polys.shape[1]
+    repeat = ((polys[:, :, None, :] == polys[:, None, :, :]).all(axis=3)
+              & np.tri(k, k, -1, dtype=bool)).any(axis=2)
+    edge = ((cross_v > 0.0) | on_segment).all(axis=2) & ~repeat[:, i] & ~repeat[:, j]
+    rel = points[:, None, :] - a
+    left = e[..., 0] * rel[..., 1] - e[..., 1] * rel[..., 0] >= 0.0
+    inside = (left | ~edge).all(axis=1)
+    u = np.clip((rel * e).sum(axis=2) / np.maximum(ee, 1e-12), 0.0, 1.0)
+    q = a + u[..., None] * e
+    dist = ((q - points[:, None, :]) ** 2).sum(axis=2)
+    dist[~edge] = np.inf
+    # counter-clockwise from the lowest-leftmost vertex the edges turn from (−90°, 90°) on
+    angle = np.arctan2(e[..., 1], e[..., 0])
+    order = np.where(angle <= -0.5 * np.pi, angle + 2.0 * np.pi, angle)
+    order[dist > dist.min(axis=1, keepdims=True)] = np.inf
+    out = q[np.arange(points.shape[0]), np.argmin(order, axis=1)]
+    out[inside] = points[inside]
+    return out
 
 
 def _into_support(p: np.ndarray, ankles: np.ndarray, fwd: np.ndarray, standing: np.ndarray,
@@ -100,10 +112,17 @@ def _into_support(p: np.ndarray, ankles: np.ndarray, fwd: np.ndarray, standing: 
         rel = local[:, None, :] - poly[None]
         left = edge[None, :, 0] * rel[..., 1] - edge[None, :, 1] * rel[..., 0] >= 0.0
         inside |= standing[:, side] & left.all(axis=1)
-    for t in np.flatnonzero(standing.any(axis=1) & ~inside):
-        poly = np.vstack([_corners(ankles[t, s], fwd[t, s], soles[s])
-                          for s in (0, 1) if standing[t, s]])
-        out[t] = _project(p[t], poly)
+    todo = standing.any(axis=1) & ~inside
+    # the sole corners (T, 2, 4, 2) of every frame, as `_corners` places them
+    lat = np.stack([-fwd[..., 1], fwd[..., 0]], axis=-1)
+    local = np.stack(soles)  # (2, 4, 2)
+    corners = (ankles[:, :, None, :] + local[None, :, :, :1] * fwd[:, :, None, :]
+               + local[None, :, :, 1:] * lat[:, :, None, :])
+    for feet in ([0], [1], [0, 1]):  # the frames of each set of standing feet
+        rows = np.flatnonzero(todo & (standing == np.isin([0, 1], feet)).all(axis=1))
+        if rows.size:
+            polys = corners[rows][:, feet].reshape(rows.size, 4 * len(feet), 2)
+            out[rows] = _project(p[rows], polys)
     return out
 
 

@@ -94,6 +94,8 @@ class WholeBodyController:
         self.lim_dof = np.zeros(hum.NV - 6)
         self.lim_dof[self.dof - 6] = lim
         self.lim = lim  # actuator order
+        self._neg_lim = -lim
+        self._dof_rows = self.dof - 6  # actuator k's row of the QP's hinge torques
         self.root = int(hum.BODY_ID[0])
         self.feet = [int(hum.BODY_ID[j]) for j in FOOT_JOINTS]
         # per side: (geom id, body id) of the rear-foot and the toe box
@@ -115,9 +117,16 @@ class WholeBodyController:
         self.q_lo = hum.JOINT_RANGE[:, 0] + LIMIT_MARGIN
         self.q_hi = hum.JOINT_RANGE[:, 1] - LIMIT_MARGIN
         self._jd = np.zeros((6, hum.NV))
+        self._bias, self._passive = data.qfrc_bias, data.qfrc_passive  # views, fixed
+        self._lo0 = np.full(hum.NV, -1e9)  # q̈ bounds of the root (none), copied per step
+        self._hi0 = np.full(hum.NV, 1e9)
         # per side the (rear-foot, toe) boxes and their bottom corners in their own frames
         self._side_geoms = [np.array([g for g, _ in side]) for side in self._foot_geoms]
         self._side_bottom = [_BOTTOM * model.geom_size[g][:, None, :] for g in self._side_geoms]
+        # the four foot boxes (left rear-foot, left toe, right rear-foot, right toe) at once
+        self._geoms4 = np.concatenate(self._side_geoms)
+        self._body4 = np.array([b for side in self._foot_geoms for _, b in side], dtype=float)
+        self._bottom4 = np.concatenate(self._side_bottom)
         self._omega0 = math.sqrt(9.81 / max(0.5, 0.55 * float(model.stat.extent)))
         # the last solve's contact points (world) and forces on them, N
         self.last_forces = np.zeros((0, 3))
@@ -140,21 +149,23 @@ class WholeBodyController:
         mujoco.mj_jacDot(m, d, Jd[:3], Jd[3:], point, body)
         return J, Jd @ d.qvel
 
-    def _box_bottoms(self, side: int) -> np.ndarray:
-        """World positions (2, 4, 3) of the bottom corners (x−y−, x−y+, x+y−, x+y+) of a
-        foot's rear-foot and toe box."""
-        g = self._side_geoms[side]
-        R = self.d.geom_xmat[g].reshape(2, 3, 3)
-        return self.d.geom_xpos[g][:, None, :] + self._side_bottom[side] @ R.transpose(0, 2, 1)
+    def _box_bottoms(self) -> np.ndarray:
+        """World positions (2, 2, 4, 3), per side, of the bottom corners (x−y−, x−y+, x+y−,
+        x+y+) of a foot's rear-foot and toe box."""
+        g = self._geoms4
+        R = self.d.geom_xmat[g].reshape(4, 3, 3)
+        out = self.d.geom_xpos[g][:, None, :] + self._bottom4 @ R.transpose(0, 2, 1)
+        return out.reshape(2, 2, 4, 3)
 
     def _sole_down(self, side: int, contacts: np.ndarray, bottoms: np.ndarray) -> bool:
         """A touching foot is down on its whole sole: tilted less than 8° and both boxes'
-        lowest bottom corners (`bottoms`, `_box_bottoms`) within SOLE_GAP_M of the floor at
-        its contacts."""
-        if float(self.d.xmat[self.feet[side]].reshape(3, 3)[2, 2]) <= FLAT_COS:
+        lowest bottom corners (`bottoms` (2, 4, 3), `_box_bottoms`) within SOLE_GAP_M of the
+        floor at its contacts."""
+        if float(self.d.xmat[self.feet[side], 8]) <= FLAT_COS:
             return False
-        floor = float(contacts[:, 3].min())
-        return bool((bottoms[:, :, 2].min(axis=1) < floor + SOLE_GAP_M).all())
+        floor = min(contacts[:, 3].tolist()) + SOLE_GAP_M  # a few points: Python's min
+        rear, toe = bottoms[:, :, 2].tolist()
+        return min(rear) < floor and min(toe) < floor
 
     def _inset_sole(self, side: int, bottoms: np.ndarray) -> np.ndarray:
         """Rows (body, x, y, z) of a flat stance foot's support points: the sole rectangle's
@@ -168,7 +179,7 @@ class WholeBodyController:
         xyz[2:] = bottoms[1, 2:]
         centre = xyz.sum(axis=0) / 4.0
         xyz[:] = centre + (1.0 - SOLE_INSET) * (xyz - centre)
-        xyz[:, 2] = min(0.0, float(xyz[:, 2].min()))
+        xyz[:, 2] = min(0.0, *xyz[:, 2].tolist())
         return pts
 
     @staticmethod
@@ -188,7 +199,7 @@ class WholeBodyController:
         m, d = self.m, self.d
         self.stats.solves += 1
         mujoco.mj_fullM(m, d, self._M)
-        h = d.qfrc_bias - d.qfrc_passive
+        h = self._bias - self._passive
         if self._plan is not plan:
             self.prepare(plan)
         stance, swing, corners = self._contact_sets(plan, t)
@@ -203,7 +214,7 @@ class WholeBodyController:
             return self.fallback(plan, t)
         self.last_forces = sol.phi.reshape(-1, 3) * self.f_scale
         self.last_corners = tasks.points[:, 1:]
-        return np.minimum(np.maximum(sol.tau_dof[self.dof - 6], -self.lim), self.lim)
+        return np.minimum(np.maximum(sol.tau_dof[self._dof_rows], self._neg_lim), self.lim)
 
     def tasks(self, plan: ContactPlan, t: int, residual: WbcResidual, stance: list[int],
               swing: list[int], corners: list[np.ndarray]) -> QpTasks:
@@ -214,7 +225,7 @@ class WholeBodyController:
         tasks = self._motion_tasks(plan, t, residual, swing)
         self._stance_tasks(tasks, stance, corners)
         if corners:
-            tasks.points = np.vstack(corners)
+            tasks.points = np.concatenate(corners)
             self._centroidal_targets(tasks, plan, t)
         return tasks
 
@@ -230,15 +241,16 @@ class WholeBodyController:
         e = self._rot_error(plan.root_quat[t], d.xquat[self.root], R0)
         alpha = R0.T @ (g.ori_kp * e + g.ori_kd * (plan.root_ang_vel[t] - R0 @ qv[3:6]))
         lin[3:6] = -g.w_ori * alpha
-        q_t = np.clip(plan.hinge_pos[t] + residual.posture, self.q_lo, self.q_hi)
-        qdd = (plan.hinge_acc[t] + g.posture_kp * _wrap(q_t - d.qpos[self.hinge_q])
-               + g.posture_kd * (plan.hinge_vel[t] - qv[self.hinge_v]))
+        q_t = np.minimum(np.maximum(plan.hinge_pos[t] + residual.posture, self.q_lo), self.q_hi)
+        q, v = d.qpos[self.hinge_q], qv[self.hinge_v]
+        qdd = (plan.hinge_acc[t] + g.posture_kp * _wrap(q_t - q)
+               + g.posture_kd * (plan.hinge_vel[t] - v))
         lin[self.hinge_v] = -g.w_posture * qdd
         rows = []
         for side in swing:
             J, bias = self._point_jac(self.feet[side], d.xpos[self.feet[side]], dot=True)
             rows.append((g.w_swing, J, self._swing_acc(plan, t, side, residual, J @ qv) - bias))
-        lo, hi = self._acc_bounds()
+        lo, hi = self._acc_bounds(q, v)
         return QpTasks(self._diag, lin, rows, [], np.zeros((0, 4)), np.zeros(3), np.zeros(3),
                        np.zeros(3), lo, hi)
 
@@ -262,22 +274,22 @@ class WholeBodyController:
             # heel strike can roll flat under the ankle
             tasks.eq.append((J[:3], -g.stance_kd * v[:3] - bias[:3]))
             n_sole = d.xmat[body].reshape(3, 3)[:, 2]
-            alpha = (g.flat_kp * np.cross(n_sole, np.array([0.0, 0.0, 1.0]))
+            alpha = (g.flat_kp * np.array([n_sole[1], -n_sole[0], 0.0])  # n_sole × z
                      - g.flat_kd * v[3:] - bias[3:])
             tasks.rows.append((g.w_flat, J[3:], alpha))
 
-    def _acc_bounds(self) -> tuple[np.ndarray, np.ndarray]:
-        """Bounds (75,) on q̈ that keep every hinge inside its range over the next control
-        step (MuJoCo's limit forces are outside the model; a joint pushed into its limit makes
-        the planned dynamics wrong): q + q̇ dt + ½ q̈ dt² within [lo, hi] − LIMIT_MARGIN."""
-        d = self.d
-        q, v = d.qpos[self.hinge_q], d.qvel[self.hinge_v]
+    def _acc_bounds(self, q: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Bounds (75,) on q̈ that keep every hinge (angles q, rates v (69,)) inside its range
+        over the next control step (MuJoCo's limit forces are outside the model; a joint
+        pushed into its limit makes the planned dynamics wrong): q + q̇ dt + ½ q̈ dt² within
+        [lo, hi] − LIMIT_MARGIN."""
         dt = self.control_dt
         k = 2.0 / (dt * dt)
-        lo = np.full(hum.NV, -1e9)
-        hi = np.full(hum.NV, 1e9)
-        lo[self.hinge_v] = np.minimum(0.0, k * (self.q_lo - q - v * dt))
-        hi[self.hinge_v] = np.maximum(0.0, k * (self.q_hi - q - v * dt))
+        vdt = v * dt
+        lo = self._lo0.copy()
+        hi = self._hi0.copy()
+        lo[self.hinge_v] = np.minimum(0.0, k * (self.q_lo - q - vdt))
+        hi[self.hinge_v] = np.maximum(0.0, k * (self.q_hi - q - vdt))
         return lo, hi
 
     def reset(self, plan: ContactPlan | None = None, t: int = 0) -> None:
@@ -301,15 +313,19 @@ class WholeBodyController:
         stood)."""
         if self._plan is not None and plan is not self._plan and not keep_history:
             self.reset()
+        T = plan.num_frames
+        poses = np.empty((T, hum.NQ))  # every frame's qpos (root, hinges: all of it)
+        poses[:, 0:3] = plan.root_pos
+        poses[:, 3:7] = plan.root_quat
+        poses[:, self.hinge_q] = plan.hinge_pos
         scratch = mujoco.MjData(self.m)
-        com = np.empty((plan.num_frames, 3))
-        for t in range(plan.num_frames):
-            scratch.qpos[0:3] = plan.root_pos[t]
-            scratch.qpos[3:7] = plan.root_quat[t]
-            scratch.qpos[self.hinge_q] = plan.hinge_pos[t]
+        qpos, root_com = scratch.qpos, scratch.subtree_com[self.root]  # views, fixed
+        com = np.empty((T, 3))
+        for t in range(T):
+            qpos[:] = poses[t]
             mujoco.mj_kinematics(self.m, scratch)
             mujoco.mj_comPos(self.m, scratch)
-            com[t] = scratch.subtree_com[self.root]
+            com[t] = root_com
         if self.g.balance_path:
             feasible = feasible_com(com, plan.stance, plan.foot_pos, plan.foot_quat,
                                     self.height_m, plan.fps)
@@ -364,33 +380,30 @@ class WholeBodyController:
         sole of a foot flat on the floor."""
         d = self.d
         n = d.ncon
-        geoms = d.contact.geom[:n] if n else np.zeros((0, 2), dtype=int)
-        pos = d.contact.pos[:n] if n else np.zeros((0, 3))
-        touching = []
-        for side in (0, 1):
-            rows = []
-            for geom, body in self._foot_geoms[side]:
-                hit = (geoms == geom).any(axis=1)
-                if hit.any():
-                    p = pos[hit]
-                    r = np.empty((p.shape[0], 4))
-                    r[:, 0] = body
-                    r[:, 1:] = p
-                    rows.append(r)
-            touching.append(np.concatenate(rows) if rows else np.zeros((0, 4)))
-        planned = [bool(plan.stance[t, s]) and len(touching[s]) > 0 for s in (0, 1)]
+        if n:  # per foot box (left rear-foot, left toe, right ...) the contacts it is in, in
+            con = d.contact  # contact order: the rows of each side, box by box
+            box, k = np.nonzero((con.geom[:n, :, None] == self._geoms4).any(axis=1).T)
+            rows = np.empty((k.shape[0], 4))
+            rows[:, 0] = self._body4[box]
+            rows[:, 1:] = con.pos[:n][k]
+            nl = int(np.count_nonzero(box < 2))
+            touching = [rows[:nl], rows[nl:]]
+        else:
+            touching = [np.zeros((0, 4)), np.zeros((0, 4))]
+        stance_t = plan.stance[t]
+        planned = [bool(stance_t[s]) and len(touching[s]) > 0 for s in (0, 1)]
         for s in (0, 1):  # a foot leaves the floor only once the other one carries the body
             if not planned[s] and len(touching[s]) and not planned[1 - s]:
                 planned[s] = True
         stance, swing, corners = [], [], []
         supported: set[int] = set()
+        bottoms = self._box_bottoms() if planned[0] or planned[1] else None
         for side in (0, 1):
             if planned[side]:
                 stance.append(side)
                 pts = touching[side]
-                bottoms = self._box_bottoms(side)
-                if self._sole_down(side, pts, bottoms):  # heel and toe box down
-                    pts = self._inset_sole(side, bottoms)
+                if self._sole_down(side, pts, bottoms[side]):  # heel and toe box down
+                    pts = self._inset_sole(side, bottoms[side])
                     supported.add(side)
                     if side not in self._supported:  # settled flat: pinned here
                         self.footholds.settled(plan, t, side, d.xpos[self.feet[side], :2])

@@ -102,16 +102,14 @@ class QpSolver:
         if nc == 0:
             return np.zeros((0, self.nv))
         bodies = points[:, 0]
-        if (bodies == bodies[0]).all():  # the usual case: one body per support set
-            b = int(bodies[0])
-            mujoco.mj_jacBody(self.m, self.d, self._jl, self._jr, b)
-            Jc = self._jl - _skew(points[:, 1:] - self.d.xpos[b]) @ self._jr
-        else:
-            Jc = np.empty((nc, 3, self.nv))
-            for b in np.unique(bodies):
-                k = bodies == b
-                mujoco.mj_jacBody(self.m, self.d, self._jl, self._jr, int(b))
-                Jc[k] = self._jl - _skew(points[k, 1:] - self.d.xpos[int(b)]) @ self._jr
+        Jc = np.empty((nc, 3, self.nv))
+        # the rows come in runs of one body each (the support points of one foot)
+        cuts = [0, *(np.flatnonzero(bodies[1:] != bodies[:-1]) + 1).tolist(), nc]
+        xpos = self.d.xpos
+        for a, b in zip(cuts[:-1], cuts[1:], strict=False):
+            body = int(bodies[a])
+            mujoco.mj_jacBody(self.m, self.d, self._jl, self._jr, body)
+            np.subtract(self._jl, _skew(points[a:b, 1:] - xpos[body]) @ self._jr, out=Jc[a:b])
         Jc = Jc.reshape(3 * nc, self.nv)
         Jc *= self.w.f_scale
         return Jc
@@ -197,9 +195,9 @@ class QpSolver:
         d = tasks.diag
         E, e = self._equalities(M, h, tasks)
         m = E.shape[0]
-        Y = np.empty((self.nv, m + 1))  # H_q⁻¹ [Eᵀ, fq]: D⁻¹ X − D⁻¹ Lᵀ (W⁻¹ + L D⁻¹ Lᵀ)⁻¹ L D⁻¹ X
-        Y[:, :m] = E.T
-        if tasks.rows:
+        if tasks.rows:  # H_q⁻¹ [Eᵀ, fq]: D⁻¹ X − D⁻¹ Lᵀ (W⁻¹ + L D⁻¹ Lᵀ)⁻¹ L D⁻¹ X
+            Y = np.empty((self.nv, m + 1))
+            Y[:, :m] = E.T
             L, wv, a = self._low_rank(tasks)
             Y[:, m] = tasks.lin - L.T @ (wv * a)
             Y /= d[:, None]
@@ -210,19 +208,19 @@ class QpSolver:
             if info:
                 return None
             Y -= U.T @ CY
+            YE, Yf = Y[:, :m], Y[:, m]
         else:
-            Y[:, m] = tasks.lin
-            Y /= d[:, None]
-        YE, Yf = Y[:, :m], Y[:, m]
+            YE = np.divide(E.T, d[:, None], order="C")
+            Yf = tasks.lin / d
         nf = Jc.shape[0]
         R = np.zeros((m, 1 + nf))  # [e + E H_q⁻¹ fq, F]
         np.add(E @ Yf, e, out=R[:, 0])
-        np.negative(Jc[:, :6].T, out=R[:6, 1:])
+        Fb = R[:6, 1:]
+        np.negative(Jc[:, :6].T, out=Fb)
         _, G, info = lapack.dposv(E @ YE, R)  # S⁻¹ R
         if info:
             return None
         if nf:
-            Fb = R[:6, 1:]
             Hr = Fb.T @ G[:6, 1:]
             Hr += Hr.T
             Hr *= 0.5
