@@ -55,9 +55,11 @@ def _corners(ankle: np.ndarray, fwd: np.ndarray, local: np.ndarray) -> np.ndarra
     return ankle + local[:, :1] * fwd + local[:, 1:] * lat
 
 
-# ordered pairs (i, j), i != j, of the corners of one sole (4) or of two (8)
+# ordered pairs (i, j), i != j, of the corners of one sole (4) or of two (8), and per pair
+# which vertices are its own ends
 _PAIRS = {k: np.array([(i, j) for i in range(k) for j in range(k) if i != j])
           for k in (4, 8)}
+_ENDS = {k: (np.arange(k) == p[:, :1]) | (np.arange(k) == p[:, 1:]) for k, p in _PAIRS.items()}
 
 
 def _project(points: np.ndarray, polys: np.ndarray) -> np.ndarray:
@@ -68,19 +70,24 @@ def _project(points: np.ndarray, polys: np.ndarray) -> np.ndarray:
     once). A point on the left of every edge is inside and stays; any other goes to the
     nearest point of the nearest edge, a tie going to the edge met first counter-clockwise
     from the hull's lowest-leftmost vertex (where a monotone-chain hull starts)."""
-    i, j = _PAIRS[polys.shape[1]].T
+    k = polys.shape[1]
+    i, j = _PAIRS[k].T
+    ends = _ENDS[k]
     a = polys[:, i]  # (n, P, 2): each pair's start and direction
     e = polys[:, j] - a
     rel_v = polys[:, None, :, :] - a[:, :, None, :]  # (n, P, k, 2)
     cross_v = e[..., None, 0] * rel_v[..., 1] - e[..., None, 1] * rel_v[..., 0]
     ee = (e * e).sum(axis=2)
-    along = (rel_v * e[..., None, :]).sum(axis=3)
-    on_segment = (cross_v == 0.0) & (along >= 0.0) & (along <= ee[..., None])
-    # a vertex repeated (exactly) counts once: its later copies start and end no edge
-    k = polys.shape[1]
-    repeat = ((polys[:, :, None, :] == polys[:, None, :, :]).all(axis=3)
-              & np.tri(k, k, -1, dtype=bool)).any(axis=2)
-    edge = ((cross_v > 0.0) | on_segment).all(axis=2) & ~repeat[:, i] & ~repeat[:, j]
+    fine = (cross_v > 0.0) | ends
+    on_line = (cross_v == 0.0) & ~ends
+    if on_line.any():  # collinear or repeated vertices (rare): on the segment, or a copy
+        along = (rel_v * e[..., None, :]).sum(axis=3)
+        fine |= on_line & (along >= 0.0) & (along <= ee[..., None])
+        repeat = ((polys[:, :, None, :] == polys[:, None, :, :]).all(axis=3)
+                  & np.tri(k, k, -1, dtype=bool)).any(axis=2)
+        edge = fine.all(axis=2) & ~repeat[:, i] & ~repeat[:, j]
+    else:
+        edge = fine.all(axis=2)
     rel = points[:, None, :] - a
     left = e[..., 0] * rel[..., 1] - e[..., 1] * rel[..., 0] >= 0.0
     inside = (left | ~edge).all(axis=1)
