@@ -155,6 +155,19 @@ def _chord(proximal: np.ndarray, wand: np.ndarray, lateral: np.ndarray, offset: 
     return jc, axis
 
 
+def _chord_centre(rec: LabRecording, ms: MarkerSet, b: _Body, s: int, joint: str, wand: str,
+                  proximal: np.ndarray, lateral: np.ndarray,
+                  default_width: float) -> tuple[np.ndarray, np.ndarray]:
+    """The chord construction of side `s`'s `joint` (knee, ankle) from its lateral marker,
+    the wand marker of the segment above (else a point ahead of the proximal centre) and the
+    joint's width (the recording's parameter that the marker set names
+    `{side}_{joint}_width`, else `default_width`)."""
+    side = SIDES[s]
+    width = _param(rec, ms, f"{side}_{joint}_width", default_width)
+    point = b.m.get(f"{side}_{wand}", proximal + 0.1 * b.pelvis[..., 0])
+    return _chord(proximal, point, lateral, 0.5 * width + MARKER_RADIUS_M, b.pelvis[..., 1], s)
+
+
 def _legs(rec: LabRecording, ms: MarkerSet, b: _Body, height: float) -> None:
     m = b.m
     asis_l, asis_r, sac = m["left_asis"], m["right_asis"], m["sacrum"]
@@ -180,10 +193,8 @@ def _legs(rec: LabRecording, ms: MarkerSet, b: _Body, height: float) -> None:
             kjc = 0.5 * (knee + medial)
             kax = unit(knee - medial) * sign
         else:
-            width = _param(rec, ms, f"{side}_knee_width", KNEE_WIDTH_FRAC * height)
-            wand = m.get(f"{side}_thigh", hjc + 0.1 * b.pelvis[..., 0])
-            kjc, kax = _chord(hjc, wand, knee, 0.5 * width + MARKER_RADIUS_M,
-                              b.pelvis[..., 1], s)
+            kjc, kax = _chord_centre(rec, ms, b, s, "knee", "thigh", hjc, knee,
+                                     KNEE_WIDTH_FRAC * height)
         b.kjc.append(kjc)
         b.knee_axis.append(kax)
         if f"jc_{side}_ankle" in m:
@@ -191,10 +202,8 @@ def _legs(rec: LabRecording, ms: MarkerSet, b: _Body, height: float) -> None:
         elif f"{side}_ankle_medial" in m:
             ajc = 0.5 * (ankle + m[f"{side}_ankle_medial"])
         else:
-            width = _param(rec, ms, f"{side}_ankle_width", ANKLE_WIDTH_FRAC * height)
-            wand = m.get(f"{side}_tibia", kjc + 0.1 * b.pelvis[..., 0])
-            ajc, _ = _chord(kjc, wand, ankle, 0.5 * width + MARKER_RADIUS_M,
-                            b.pelvis[..., 1], s)
+            ajc, _ = _chord_centre(rec, ms, b, s, "ankle", "tibia", kjc, ankle,
+                                   ANKLE_WIDTH_FRAC * height)
         b.ajc.append(ajc)
 
 

@@ -20,16 +20,20 @@ LIMITS = {
 }
 
 
+def _over(q: dict[str, Any], key: str) -> float | None:
+    """The residual `key` of `q` where it is past its limit (None: absent or within it)."""
+    v = q.get(key)
+    return v if v is not None and v > LIMITS[key] else None
+
+
 def warnings(q: dict[str, Any]) -> list[str]:
     """The warnings of one device's calibration figures `q` (empty: nothing to look at)."""
     out = []
-    g = q.get("gravity_axis_deg")
-    if g is not None and g > LIMITS["gravity_axis_deg"]:
+    if (g := _over(q, "gravity_axis_deg")) is not None:
         out.append(f"gravity axis {g:.1f}° off the filter's vertical while standing (over "
                    f"{LIMITS['gravity_axis_deg']:g}°): the device moved or slipped during the "
                    "still standing")
-    h = q.get("heading_spread_deg")
-    if h is not None and h > LIMITS["heading_spread_deg"]:
+    if (h := _over(q, "heading_spread_deg")) is not None:
         out.append(f"heading spread {h:.1f}° (over {LIMITS['heading_spread_deg']:g}°): the "
                    "first walking stretch was not straight, or the device moved on the body")
     if "body_weight_ratio_single_support" in q:
@@ -47,8 +51,7 @@ def warnings(q: dict[str, Any]) -> list[str]:
             out.append(f"carries {100 * s:.0f} % of the body weight in the still standing "
                        f"(expected {100 * lo:.0f}–{100 * hi:.0f} %): the subject leaned on "
                        "one foot, or the insoles read unevenly")
-    c = q.get("clock_spread_ms")
-    if c is not None and c > LIMITS["clock_spread_ms"]:
+    if (c := _over(q, "clock_spread_ms")) is not None:
         out.append(f"its force events disagree with the foot IMU's impacts by {c:.1f} ms "
                    f"(over {LIMITS['clock_spread_ms']:g} ms): a stomp paired with the wrong "
                    "impact, or a drifting clock; check the time alignment")
