@@ -14,10 +14,10 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import yaml
 
 from services.analysis.events import SIDES
 from services.lab.recording import LabImportError, LabRecording
+from services.yaml_files import read_yaml
 
 MARKER_SET_DIR = Path(__file__).resolve().parent / "marker_sets"
 
@@ -55,10 +55,7 @@ def load_marker_set(name_or_path: str | Path) -> MarkerSet:
     if not p.is_file():
         known = ", ".join(sorted(q.stem for q in MARKER_SET_DIR.glob("*.yaml")))
         raise LabImportError(f"marker set {name_or_path!r} not found (known: {known})")
-    try:
-        d = yaml.safe_load(p.read_text())
-    except yaml.YAMLError as e:
-        raise LabImportError(f"marker set {p}: not valid YAML ({e})") from None
+    d = read_yaml(p, LabImportError, f"marker set {p}")
     if not isinstance(d, dict) or not isinstance(d.get("roles"), dict):
         raise LabImportError(f"marker set {p}: needs a 'roles' mapping of role → labels")
     return MarkerSet(

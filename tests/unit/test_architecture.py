@@ -17,11 +17,12 @@ ROOT = Path(__file__).resolve().parents[2]
 LAYERED = ("services", "api", "workers")
 
 # room -> the rooms it may import (besides itself)
-_BASE = {"signals", "body", "atomic", "settings"}
+_BASE = {"signals", "body", "atomic", "settings", "yaml_files"}
 RULES: dict[str, set[str]] = {
     "signals": set(),
     "atomic": set(),
     "settings": set(),
+    "yaml_files": set(),
     "formats": _BASE | {"motion"},
     "body": {"signals"},
     "weights": {"atomic", "settings"},

@@ -31,9 +31,8 @@ import re
 from pathlib import Path
 from typing import Any
 
-import yaml
-
 from services.body.skeleton import JOINT_INDEX, JOINT_NAMES
+from services.yaml_files import read_yaml
 
 # Part of a sided name (side removed, normalised) → SMPL joint part.
 _SIDED = {
@@ -94,10 +93,7 @@ def load_mapping(path: str | Path) -> dict[int, list[str]]:
     p = Path(path)
     if not p.is_file():
         raise ValueError(f"BVH mapping {p}: no such file")
-    try:
-        d = yaml.safe_load(p.read_text())
-    except yaml.YAMLError as e:
-        raise ValueError(f"BVH mapping {p}: not valid YAML ({e})") from None
+    d = read_yaml(p, ValueError, f"BVH mapping {p}")
     joints = d.get("joints") if isinstance(d, dict) else None
     if not isinstance(joints, dict) or not joints:
         raise ValueError(f"BVH mapping {p}: needs a 'joints' mapping of SMPL joint → BVH "

@@ -45,6 +45,7 @@ from services.sensors.devices.raw import (
     InsoleStream,
     RawRecording,
 )
+from services.yaml_files import read_yaml
 
 MANIFEST = "manifest.yaml"
 FOOT_LENGTH_FRAC = 0.152  # foot length / height (adult anthropometry)
@@ -116,10 +117,7 @@ def read_generic(folder: str | Path) -> RawRecording:
     mpath = folder / MANIFEST
     if not mpath.is_file():
         raise DeviceImportError(f"{folder}: no {MANIFEST} (see the generic device layout)")
-    try:
-        man = yaml.safe_load(mpath.read_text())
-    except yaml.YAMLError as e:
-        raise DeviceImportError(f"{mpath}: not valid YAML ({e})") from None
+    man = read_yaml(mpath, DeviceImportError, str(mpath))
     if not isinstance(man, dict) or not isinstance(man.get("devices"), list):
         raise DeviceImportError(f"{mpath}: needs 'subject' and a 'devices' list")
     subj = man.get("subject") or {}
