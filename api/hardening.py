@@ -6,7 +6,9 @@ from __future__ import annotations
 
 from fastapi import FastAPI
 from starlette.routing import Match
-from starlette.types import ASGIApp, Message, Receive, Scope, Send
+from starlette.types import Message, Receive, Scope, Send
+
+from api.http_middleware import HttpMiddleware
 
 # The dashboard is built to files of its own origin; React and uPlot set styles through the
 # CSSOM (not blocked by CSP), three.js may make blob: URLs for textures.
@@ -30,16 +32,10 @@ HEADERS = [(b"x-content-type-options", b"nosniff"), (b"x-frame-options", b"DENY"
            (b"permissions-policy", b"camera=(), microphone=(), geolocation=()")]
 
 
-class SecurityHeaders:
+class SecurityHeaders(HttpMiddleware):
     """ASGI middleware: the security headers on every HTTP response."""
 
-    def __init__(self, app: ASGIApp) -> None:
-        self.app = app
-
-    async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
-        if scope["type"] != "http":
-            await self.app(scope, receive, send)
-            return
+    async def http(self, scope: Scope, receive: Receive, send: Send) -> None:
         csp = DOCS_CSP if scope["path"].startswith(DOCS_PATHS) else CSP
 
         async def sending(message: Message) -> None:
@@ -55,17 +51,14 @@ class SecurityHeaders:
         await self.app(scope, receive, sending)
 
 
-class HeadAsGet:
+class HeadAsGet(HttpMiddleware):
     """ASGI middleware: HEAD runs the GET route and sends its status and headers only; once
     they are sent the route sees the client gone, so a stream (events, a video) stops."""
 
-    def __init__(self, app: ASGIApp) -> None:
-        self.app = app
+    def handles(self, scope: Scope) -> bool:
+        return scope["method"] == "HEAD"
 
-    async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
-        if scope["type"] != "http" or scope["method"] != "HEAD":
-            await self.app(scope, receive, send)
-            return
+    async def http(self, scope: Scope, receive: Receive, send: Send) -> None:
         started = False
         ended = False
 

@@ -20,9 +20,10 @@ from prometheus_client import (
 )
 from prometheus_client.core import GaugeMetricFamily
 from prometheus_client.registry import Collector
-from starlette.types import ASGIApp, Message, Receive, Scope, Send
+from starlette.types import Message, Receive, Scope, Send
 
 from api.deps import principal
+from api.http_middleware import HttpMiddleware
 from api.run_metrics import RunTimings
 from api.schemas import API
 from services.settings import get_settings
@@ -73,16 +74,10 @@ def runs_exposition(organization_id: int | None) -> bytes:
     return generate_latest(registry)
 
 
-class MeasureRequests:
+class MeasureRequests(HttpMiddleware):
     """ASGI middleware: count and time each request by method, route template and status."""
 
-    def __init__(self, app: ASGIApp) -> None:
-        self.app = app
-
-    async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
-        if scope["type"] != "http":
-            await self.app(scope, receive, send)
-            return
+    async def http(self, scope: Scope, receive: Receive, send: Send) -> None:
         start = time.perf_counter()
         status = "500"
 
