@@ -9,6 +9,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from bvh_text import bvh_text
 
 from services.body import rotations as rot
 from services.body.skeleton import JOINT_NAMES, NUM_JOINTS, PARENTS
@@ -150,32 +151,16 @@ def _lafan1_bvh(m: Motion, seed: int = 3) -> str:
         align.append(rot.quat_mul(twist, _min_rot(_Y_UP @ skel.offsets[child], np.eye(3)[0])))
     glob_b = [rot.quat_mul(glob_f[:, j], rot.quat_conj(np.broadcast_to(align[j], (T, 4))))
               for j in range(NUM_JOINTS)]
-    lines = ["HIERARCHY"]
-    cols = []
-
-    def emit(j: int, depth: int) -> None:
-        pad = "\t" * depth
-        off = rot.quat_apply(align[PARENTS[j]], _Y_UP @ skel.offsets[j]) * 100 if j else np.zeros(3)
-        lines.append(f"{pad}{'ROOT' if j == 0 else 'JOINT'} {LAFAN1[JOINT_NAMES[j]]}\n{pad}{{")
-        lines.append(f"{pad}\tOFFSET {off[0]:.6f} {off[1]:.6f} {off[2]:.6f}")
-        pos = "6 Xposition Yposition Zposition" if j == 0 else "3"
-        lines.append(f"{pad}\tCHANNELS {pos} Zrotation Yrotation Xrotation")
-        parent = glob_b[PARENTS[j]] if j else rot.identity_quat((m.num_frames,))
-        local = rot.quat_mul(rot.quat_conj(parent), glob_b[j])
-        # ZYX intrinsic = the XYZ angles of the reversed order: q = Rz·Ry·Rx
-        cols.append(_zyx_degrees(local))
-        for c in kids[j]:
-            emit(c, depth + 1)
-        if not kids[j]:
-            lines.append(f"{pad}\tEnd Site\n{pad}\t{{\n{pad}\t\tOFFSET 5 0 0\n{pad}\t}}")
-        lines.append(f"{pad}}}")
-
-    emit(0, 0)
-    root = m.root_pos @ _Y_UP.T * 100
-    values = np.concatenate([root, *[cols[i] for i in range(len(cols))]], axis=1)
-    lines += ["MOTION", f"Frames: {m.num_frames}", f"Frame Time: {1.0 / m.fps:.8f}"]
-    lines += [" ".join(f"{v:.6f}" for v in row) for row in values]
-    return "\n".join(lines) + "\n"
+    offsets = [rot.quat_apply(align[PARENTS[j]], _Y_UP @ skel.offsets[j]) * 100 if j
+               else np.zeros(3) for j in range(NUM_JOINTS)]
+    parent = [glob_b[PARENTS[j]] if j else rot.identity_quat((T,)) for j in range(NUM_JOINTS)]
+    # ZYX intrinsic = the XYZ angles of the reversed order: q = Rz·Ry·Rx
+    angles = [_zyx_degrees(rot.quat_mul(rot.quat_conj(parent[j]), glob_b[j]))
+              for j in range(NUM_JOINTS)]
+    return bvh_text([LAFAN1[JOINT_NAMES[j]] for j in range(NUM_JOINTS)], list(PARENTS), offsets,
+                    angles, m.root_pos @ _Y_UP.T * 100, m.fps,
+                    rotation="Zrotation Yrotation Xrotation",
+                    root_channels="6 Xposition Yposition Zposition", end_site="5 0 0", decimals=6)
 
 
 def _zyx_degrees(q: np.ndarray) -> np.ndarray:

@@ -7,6 +7,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from bvh_text import bvh_text
 
 from services.body import rotations as rot
 from services.body.skeleton import JOINT_INDEX, NUM_JOINTS, PARENTS
@@ -141,40 +142,17 @@ def _bvh_glob(q: np.ndarray, align: np.ndarray) -> np.ndarray:
 
 def _bvh_text(nodes: list[dict], root: np.ndarray, fps: float, T: int) -> str:
     qM = rot.matrix_to_quat(_Y_UP)
-    kids: dict[int, list[int]] = {i: [] for i in range(len(nodes))}
+    angles = []
     for i, n in enumerate(nodes):
-        if n["parent"] >= 0:
-            kids[n["parent"]].append(i)
-    lines, cols = ["HIERARCHY"], []
-
-    def emit(i: int, depth: int) -> None:
-        n = nodes[i]
-        pad = "\t" * depth
-        off = _Y_UP @ n["offset"] * 100.0
-        lines.append(f"{pad}{'ROOT' if i == 0 else 'JOINT'} {n['name']}\n{pad}{{")
-        lines.append(f"{pad}\tOFFSET {off[0]:.6f} {off[1]:.6f} {off[2]:.6f}")
-        if i == 0:
-            lines.append(
-                f"{pad}\tCHANNELS 6 Zposition Xposition Yposition Zrotation Xrotation Yrotation"
-            )
-        else:
-            lines.append(f"{pad}\tCHANNELS 3 Zrotation Xrotation Yrotation")
         parent_g = nodes[n["parent"]]["glob"] if i else rot.identity_quat((T,))
         local = rot.quat_mul(rot.quat_conj(parent_g), n["glob"])
         local = rot.quat_mul(rot.quat_mul(qM, local), rot.quat_conj(qM))
-        cols.append(np.degrees(euler_angles(local, "ZXY")))
-        for k in kids[i]:
-            emit(k, depth + 1)
-        if not kids[i]:
-            lines.append(f"{pad}\tEnd Site\n{pad}\t{{\n{pad}\t\tOFFSET 0 0 5\n{pad}\t}}")
-        lines.append(f"{pad}}}")
-
-    emit(0, 0)
+        angles.append(np.degrees(euler_angles(local, "ZXY")))
     pos = root @ _Y_UP.T * 100.0
-    values = np.concatenate([pos[:, [2, 0, 1]]] + cols, axis=1)
-    lines += ["MOTION", f"Frames: {T}", f"Frame Time: {1.0 / fps:.8f}"]
-    lines += [" ".join(f"{v:.5f}" for v in row) for row in values]
-    return "\n".join(lines) + "\n"
+    return bvh_text([n["name"] for n in nodes], [n["parent"] for n in nodes],
+                    [_Y_UP @ n["offset"] * 100.0 for n in nodes], angles, pos[:, [2, 0, 1]], fps,
+                    rotation="Zrotation Xrotation Yrotation",
+                    root_channels="6 Zposition Xposition Yposition", end_site="0 0 5", decimals=5)
 
 
 @pytest.mark.parametrize("a_pose_deg", [0.0, 45.0])
