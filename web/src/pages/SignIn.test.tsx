@@ -1,38 +1,25 @@
 // The sign-in form against a faked API: the organization is asked for after a 409 and sent.
-import { cleanup, fireEvent, render, screen, waitFor } from "@testing-library/react";
-import { afterEach, beforeEach, describe, expect, it, vi } from "vitest";
+import { fireEvent, render, screen, waitFor } from "@testing-library/react";
+import { afterEach, beforeEach, describe, expect, it } from "vitest";
 import { MemoryRouter, Route, Routes } from "react-router";
 import { AuthProvider } from "../auth";
+import { json, resetApi, stubApi } from "../testing/fakeApi";
 import { SignInPage } from "./SignIn";
-
-const json = (status: number, body: unknown) =>
-  new Response(JSON.stringify(body), { status, headers: { "Content-Type": "application/json" } });
 
 describe("SignInPage", () => {
   let tokenBodies: Record<string, string>[];
   beforeEach(() => {
     tokenBodies = [];
-    vi.stubGlobal(
-      "fetch",
-      vi.fn(async (url: string, init?: RequestInit) => {
-        if (url === "/api/v1/auth/token") {
-          const body = JSON.parse(String(init?.body)) as Record<string, string>;
-          tokenBodies.push(body);
-          if (!body.organization)
-            return json(409, { detail: "doc@clinic.test has accounts with this password in several organizations" });
-          return json(200, { id: 7, key: "grip_token", name: "sign-in", kind: "token", prefix: "grip_tok" });
-        }
-        if (url === "/api/v1/me") return json(200, { id: 1, email: "doc@clinic.test", role: "clinician", created_at: "" });
-        if (url === "/api/v1/auth/cookie") return new Response(null, { status: 204 });
-        return json(404, { detail: `unexpected ${url}` });
-      }),
-    );
+    stubApi((url, init) => {
+      if (url !== "/api/v1/auth/token") return undefined;
+      const body = JSON.parse(String(init?.body)) as Record<string, string>;
+      tokenBodies.push(body);
+      if (!body.organization)
+        return json(409, { detail: "doc@clinic.test has accounts with this password in several organizations" });
+      return json(200, { id: 7, key: "grip_token", name: "sign-in", kind: "token", prefix: "grip_tok" });
+    });
   });
-  afterEach(() => {
-    cleanup();
-    vi.unstubAllGlobals();
-    sessionStorage.clear();
-  });
+  afterEach(resetApi);
 
   it("asks for the organization when the email is ambiguous, then signs in with it", async () => {
     render(

@@ -6,6 +6,7 @@ import type { Page, Subject } from "../api/types";
 import { useAuth } from "../auth";
 import { Field, FieldErrors } from "../components/Field";
 import { ErrorNote } from "../components/Layout";
+import { SexField } from "../components/SexField";
 import { useAsync } from "../hooks";
 import { subjectFieldMap } from "../lib/fields";
 import { fmtNumber } from "../lib/format";
@@ -163,14 +164,7 @@ export function SubjectsPage() {
             </Field>
           </div>
           <div className="row">
-            <Field label="Sex" name="sex" errors={errors.sex}>
-              <select value={draft.sex} onChange={set("sex")}>
-                <option value="">not given</option>
-                <option value="female">female</option>
-                <option value="male">male</option>
-                <option value="other">other</option>
-              </select>
-            </Field>
+            <SexField value={draft.sex} onChange={set("sex")} errors={errors.sex} />
             <Field label="Birth year" name="birth_year" errors={errors.birth_year}>
               <input type="number" inputMode="numeric" value={draft.birth_year} onChange={set("birth_year")} />
             </Field>

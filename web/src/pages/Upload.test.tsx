@@ -1,12 +1,10 @@
 // The upload form against a faked API: the server's 422 problems appear at their fields.
-import { act, cleanup, fireEvent, render, screen, waitFor } from "@testing-library/react";
+import { act, fireEvent, render, screen, waitFor } from "@testing-library/react";
 import { afterEach, beforeEach, describe, expect, it, vi } from "vitest";
 import { MemoryRouter, Route, Routes } from "react-router";
 import { AuthProvider } from "../auth";
+import { json, resetApi, stubApi } from "../testing/fakeApi";
 import { UploadPage } from "./Upload";
-
-const json = (status: number, body: unknown) =>
-  new Response(JSON.stringify(body), { status, headers: { "Content-Type": "application/json" } });
 
 /** An XMLHttpRequest that answers every send with the next canned reply. */
 class FakeXhr {
@@ -54,27 +52,18 @@ describe("UploadPage", () => {
     FakeXhr.replies = [];
     FakeXhr.sent = [];
     vi.stubGlobal("XMLHttpRequest", FakeXhr);
-    vi.stubGlobal(
-      "fetch",
-      vi.fn(async (url: string, init?: RequestInit) => {
-        if (url === "/api/v1/me") return json(200, { id: 1, email: "doc@clinic.test", role: "clinician", created_at: "" });
-        if (url === "/api/v1/auth/cookie") return new Response(null, { status: 204 });
-        if (url.startsWith("/api/v1/subjects") && (init?.method ?? "GET") === "GET")
-          return json(200, { items: [{ id: 3, code: "P-003", height_m: 1.7, mass_kg: 70 }], total: 1, limit: 200, offset: 0 });
-        if (url === "/api/v1/subjects")
-          return json(422, {
-            detail: "the request has 1 problem(s)",
-            problems: [{ field: "height_m", problem: "Input should be less than or equal to 2.5" }],
-          });
-        return json(404, { detail: `unexpected ${url}` });
-      }),
-    );
+    stubApi((url, init) => {
+      if (url.startsWith("/api/v1/subjects") && (init?.method ?? "GET") === "GET")
+        return json(200, { items: [{ id: 3, code: "P-003", height_m: 1.7, mass_kg: 70 }], total: 1, limit: 200, offset: 0 });
+      if (url === "/api/v1/subjects")
+        return json(422, {
+          detail: "the request has 1 problem(s)",
+          problems: [{ field: "height_m", problem: "Input should be less than or equal to 2.5" }],
+        });
+      return undefined;
+    });
   });
-  afterEach(() => {
-    cleanup();
-    vi.unstubAllGlobals();
-    sessionStorage.clear();
-  });
+  afterEach(resetApi);
 
   it("shows the server's problems at the file and metadata fields", async () => {
     renderUpload();

@@ -7,6 +7,7 @@ import { ApiError, FORM, problemsByField, type UploadProgress } from "../api/cli
 import type { Page, Subject, UploadOut } from "../api/types";
 import { useAuth } from "../auth";
 import { Field, FieldErrors } from "../components/Field";
+import { SexField } from "../components/SexField";
 import { useAsync } from "../hooks";
 import { subjectFieldMap, uploadFieldMap } from "../lib/fields";
 import { fmtBytes, localInputToIso } from "../lib/format";
@@ -176,14 +177,7 @@ export function UploadPage() {
                 <Field label="Mass (kg)" name="mass" errors={errors.mass}>
                   <input type="number" inputMode="decimal" step="0.1" value={mass} onChange={(e) => setMass(e.target.value)} />
                 </Field>
-                <Field label="Sex" name="sex" errors={errors.sex}>
-                  <select value={sex} onChange={(e) => setSex(e.target.value)}>
-                    <option value="">not given</option>
-                    <option value="female">female</option>
-                    <option value="male">male</option>
-                    <option value="other">other</option>
-                  </select>
-                </Field>
+                <SexField value={sex} onChange={(e) => setSex(e.target.value)} errors={errors.sex} />
               </div>
             </div>
           )}
