@@ -165,6 +165,16 @@ def _report(on_progress: Progress | None, name: str, index: int, count: int,
         on_progress(name, (index + fraction) / count)
 
 
+def use_torch_threads(threads: int) -> None:
+    """Limit torch's intra-op threads to `threads` (settings.torch_threads; 0 leaves torch's
+    default): on a machine shared with other work, more threads than free cores slow
+    KinematicsNet many times over."""
+    if threads > 0:
+        import torch
+
+        torch.set_num_threads(threads)
+
+
 def load_models() -> None:
     """Load every stage's shipped weights now (a worker does this once per process)."""
     from services.dynamics.rollout import shipped_dynamics
@@ -233,6 +243,7 @@ def process(session_path: Path, on_progress: Progress | None = None,
     from services.settings import get_settings
     from services.weights.manifest import model_version
 
+    use_torch_threads(get_settings().torch_threads)
     ctx = Context(session_path=Path(session_path), video_path=video)
     names = [n for n in stage_names() if video is not None or n != RENDER_STAGE]
     if stages is not None:

@@ -31,3 +31,25 @@ def test_process_runs_only_the_stages_asked_for(tmp_path: Path) -> None:
 def test_an_unknown_stage_is_named() -> None:
     with pytest.raises(ValueError, match="unknown stage.*physics.*the stages are validate"):
         pipeline.process(Path("unused.npz"), stages=["physics"])
+
+
+def test_process_runs_torch_on_the_threads_the_settings_give(tmp_path: Path, monkeypatch) -> None:
+    import torch
+
+    from services.settings import get_settings
+
+    path = write_session(standing_session(2.0), tmp_path / "standing.npz")
+    before = torch.get_num_threads()
+    try:
+        torch.set_num_threads(2)
+        monkeypatch.setenv("GRIP_TORCH_THREADS", "0")
+        get_settings.cache_clear()
+        pipeline.process(path, stages=["validate", "kinematics", "analysis"])
+        assert torch.get_num_threads() == 2  # 0: torch's default left alone
+        monkeypatch.setenv("GRIP_TORCH_THREADS", "1")
+        get_settings.cache_clear()
+        pipeline.process(path, stages=["validate", "kinematics", "analysis"])
+        assert torch.get_num_threads() == 1
+    finally:
+        torch.set_num_threads(before)
+        get_settings.cache_clear()
