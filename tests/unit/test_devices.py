@@ -256,6 +256,14 @@ def test_moticon_opengo_export_in_the_manifest(tmp_path, model):
     s.truth = v1.truth
     got, want = score_session(s, model), score_session(v1, model)
     assert got["fp_mpjpe_mm"] <= CALIBRATED_RATIO * want["fp_mpjpe_mm"]
+    text = (folder / "opengo.txt").read_text().splitlines()
+    cells = text[-1].split("\t")
+    cells[1] = "n/a"
+    text[-1] = "\t".join(cells)
+    (folder / "opengo.txt").write_text("\n".join(text) + "\n")
+    with pytest.raises(DeviceImportError, match=rf"opengo.txt, line {len(text)}, column "
+                                                r"'left pressure 1': 'n/a' is not a number"):
+        read_generic(folder)
     (folder / "opengo.txt").write_text("time\t1\n")
     with pytest.raises(DeviceImportError, match="not an OpenGo text export"):
         read_generic(folder)
@@ -299,3 +307,49 @@ def test_a_zipped_recording_calibrates_and_a_bad_one_is_refused(tmp_path):
     with pytest.raises(DeviceImportError, match="not a readable .zip"):
         calibrate_archive(tmp_path / "junk.zip", tmp_path / "x.npz")
     assert not (tmp_path / "x.npz").exists()
+
+
+def test_manifest_mistakes_are_refused_naming_the_field(tmp_path):
+    """A manifest's non-numeric subject or rate, a device given twice, a file outside the
+    recording's folder and a cell that is not a number are refused by file, field or line."""
+    import shutil
+
+    import yaml
+
+    m, _, rng = _walk(0)
+    sim = simulate(m, rng)
+    base = write_generic(sim.raw, tmp_path / "base", sim.rates)
+    (tmp_path / "secret.csv").write_text("time,acc_x\n0,1\n")
+
+    def refused(edit, match: str, k: list[int] = [0]) -> None:  # noqa: B006 (a counter)
+        k[0] += 1
+        folder = shutil.copytree(base, tmp_path / f"case{k[0]}")
+        man = yaml.safe_load((folder / "manifest.yaml").read_text())
+        edit(man, folder)
+        (folder / "manifest.yaml").write_text(yaml.safe_dump(man))
+        with pytest.raises(DeviceImportError, match=match):
+            read_generic(folder)
+
+    refused(lambda man, _: man["subject"].update(mass_kg="heavy"),
+            r"subject: mass_kg 'heavy' is not a number")
+    refused(lambda man, _: man["devices"][0].update(rate_hz="fast"),
+            r"left_wrist.csv: rate_hz 'fast' is not a number")
+    refused(lambda man, _: man["devices"].append(dict(man["devices"][0])),
+            r"devices\[4\]: left_wrist is already given by devices\[0\]")
+    refused(lambda man, _: man["devices"].append({"file": "x.txt", "format": "moticon"}),
+            r"devices\[4\]: left_insole is already given by devices\[2\]")
+    refused(lambda man, _: man["devices"][1].update(file="../secret.csv"),
+            r"devices\[1\]: file '../secret.csv' must be inside the recording's folder")
+    refused(lambda man, _: man["devices"][2].update(cells=str(tmp_path / "secret.csv")),
+            r"cells: file .* must be inside the recording's folder")
+
+    def bad_cell(man, folder):
+        p = folder / "right_wrist.csv"
+        lines = p.read_text().splitlines()
+        cells = lines[4].split(",")
+        cells[3] = "1,5".replace(",", ";")
+        lines[4] = ",".join(cells)
+        p.write_text("\n".join(lines) + "\n")
+
+    refused(bad_cell, r"right_wrist.csv, line 5, column acc_z: '1;5' is not a number")
+    assert read_generic(base).mass_kg == pytest.approx(sim.raw.mass_kg)

@@ -67,12 +67,32 @@ def _table(path: Path) -> dict[str, np.ndarray]:
         if len(row) != len(header):
             raise DeviceImportError(f"{path}, line {i + 2}: {len(row)} values for "
                                     f"{len(header)} columns")
-        try:
-            data[i] = [float(c) for c in row]
-        except ValueError:
-            raise DeviceImportError(f"{path}, line {i + 2}: a value that is not a "
-                                    "number") from None
+        for k, c in enumerate(row):
+            try:
+                data[i, k] = float(c)
+            except ValueError:
+                raise DeviceImportError(f"{path}, line {i + 2}, column {header[k]}: "
+                                        f"{c[:20]!r} is not a number") from None
     return {h: data[:, k] for k, h in enumerate(header)}
+
+
+def _number(mapping: dict[str, Any], key: str, where: str) -> float:
+    """mapping[key] as a float, else DeviceImportError naming the field."""
+    try:
+        return float(mapping[key])
+    except (TypeError, ValueError):
+        raise DeviceImportError(f"{where}: {key} {mapping[key]!r} is not a number") from None
+
+
+def _file(folder: Path, name: Any, where: str) -> Path:
+    """The recording's file `name`, which must lie inside its folder."""
+    if not isinstance(name, str) or not name.strip():
+        raise DeviceImportError(f"{where}: file {name!r} must be a file name")
+    path = Path(name)
+    if path.is_absolute() or ".." in path.parts:
+        raise DeviceImportError(f"{where}: file {name!r} must be inside the recording's "
+                                "folder")
+    return folder / path
 
 
 def _unit(table: dict[str, float], units: dict[str, Any], key: str, default: str,
@@ -105,7 +125,9 @@ def _check_rate(stream_t: np.ndarray, entry: dict[str, Any], where: str) -> None
     if "rate_hz" not in entry:
         return
     rate = (len(stream_t) - 1) / (stream_t[-1] - stream_t[0])
-    nominal = float(entry["rate_hz"])
+    nominal = _number(entry, "rate_hz", where)
+    if nominal <= 0:
+        raise DeviceImportError(f"{where}: rate_hz {nominal:g} must be positive")
     if abs(rate / nominal - 1.0) > RATE_TOLERANCE:
         raise DeviceImportError(f"{where}: timestamps give {rate:.1f} Hz, the manifest says "
                                 f"rate_hz {nominal:g} (check units.time)")
@@ -121,33 +143,43 @@ def read_generic(folder: str | Path) -> RawRecording:
     if not isinstance(man, dict) or not isinstance(man.get("devices"), list):
         raise DeviceImportError(f"{mpath}: needs 'subject' and a 'devices' list")
     subj = man.get("subject") or {}
-    if "height_m" not in subj or "mass_kg" not in subj:
+    if not isinstance(subj, dict) or "height_m" not in subj or "mass_kg" not in subj:
         raise DeviceImportError(f"{mpath}: subject needs height_m and mass_kg")
     clock = str(man.get("clock", "independent"))
     if clock not in ("shared", "independent"):
         raise DeviceImportError(f"{mpath}: clock {clock!r} must be shared or independent")
-    rec = RawRecording(imus={}, insoles={}, height_m=float(subj["height_m"]),
-                       mass_kg=float(subj["mass_kg"]), shared_clock=clock == "shared",
-                       source=str(folder))
-    foot = float(subj.get("foot_length_m", FOOT_LENGTH_FRAC * rec.height_m))
+    rec = RawRecording(imus={}, insoles={}, height_m=_number(subj, "height_m", f"{mpath}: "
+                                                             "subject"),
+                       mass_kg=_number(subj, "mass_kg", f"{mpath}: subject"),
+                       shared_clock=clock == "shared", source=str(folder))
+    foot = (_number(subj, "foot_length_m", f"{mpath}: subject") if "foot_length_m" in subj
+            else FOOT_LENGTH_FRAC * rec.height_m)
+    given: dict[str, int] = {}  # device key → the manifest entry that gave it
     for k, entry in enumerate(man["devices"]):
         where = f"{mpath}: devices[{k}]"
+        if isinstance(entry, dict) and "file" in entry:
+            entry = {**entry, "file": _file(folder, entry["file"], where)}
         if isinstance(entry, dict) and entry.get("format") == "moticon" and "file" in entry:
             from services.sensors.devices.moticon import read_moticon
 
-            for side, stream in read_moticon(folder / entry["file"], foot).items():
+            for side in INSOLE_LOCATIONS:  # an OpenGo export holds both insoles
+                _once(given, f"{side}_insole", k, where)
+            for side, stream in read_moticon(entry["file"], foot).items():
                 rec.insoles[side] = stream
-                rec.devices[f"{side}_insole"] = {"model": f"Moticon OpenGo ({entry['file']})"}
+                rec.devices[f"{side}_insole"] = {
+                    "model": f"Moticon OpenGo ({entry['file'].name})"}
             continue
         if isinstance(entry, dict) and entry.get("format") == "movesense" and "file" in entry:
-            _movesense(rec, folder, entry, where)
+            _once(given, str(entry.get("location")), k, where)
+            _movesense(rec, entry, where)
             continue
         if not isinstance(entry, dict) or "file" not in entry or "location" not in entry:
             raise DeviceImportError(f"{where}: needs file, type and location")
         kind, loc = entry.get("type"), entry["location"]
+        _once(given, str(loc) if kind == "imu" else f"{loc}_insole", k, where)
         units = entry.get("units") or {}
-        cols = _table(folder / entry["file"])
-        where = str(folder / entry["file"])
+        cols = _table(entry["file"])
+        where = str(entry["file"])
         if kind == "imu":
             if loc not in IMU_LOCATIONS:
                 raise DeviceImportError(f"{where}: IMU location {loc!r} is not one of "
@@ -162,31 +194,40 @@ def read_generic(folder: str | Path) -> RawRecording:
         else:
             raise DeviceImportError(f"{where}: type {kind!r} must be imu or insole")
         rec.devices[loc if kind == "imu" else f"{loc}_insole"] = {
-            "model": str(entry.get("model", f"{kind} ({entry['file']})"))}
+            "model": str(entry.get("model", f"{kind} ({entry['file'].name})"))}
     rec.check()
     return rec
 
 
-def _movesense(rec: RawRecording, folder: Path, entry: dict[str, Any], where: str) -> None:
+def _once(given: dict[str, int], key: str, k: int, where: str) -> None:
+    """Record that manifest entry k gives device `key`; refuse a device given twice."""
+    if key in given:
+        raise DeviceImportError(f"{where}: {key} is already given by devices[{given[key]}]; "
+                                "one recording holds one stream per device")
+    given[key] = k
+
+
+def _movesense(rec: RawRecording, entry: dict[str, Any], where: str) -> None:
     from services.sensors.devices.movesense import read_movesense
 
     loc = entry.get("location")
     if loc not in IMU_LOCATIONS:
         raise DeviceImportError(f"{where}: a Movesense sensor needs a location, one of "
                                 + ", ".join(IMU_LOCATIONS))
-    stream = read_movesense(folder / entry["file"])
-    _check_rate(stream.time, entry, str(folder / entry["file"]))
+    stream = read_movesense(entry["file"])
+    _check_rate(stream.time, entry, str(entry["file"]))
     rec.imus[loc] = stream
-    rec.devices[loc] = {"model": str(entry.get("model", f"Movesense ({entry['file']})"))}
+    rec.devices[loc] = {"model": str(entry.get("model", f"Movesense ({entry['file'].name})"))}
 
 
 def _insole(folder: Path, entry: dict[str, Any], cols: dict[str, np.ndarray],
             units: dict[str, Any], where: str) -> InsoleStream:
     if "cells" not in entry:
         raise DeviceImportError(f"{where}: an insole needs 'cells' (its cell map CSV)")
-    cmap = _table(folder / entry["cells"])
+    cells_path = _file(folder, entry["cells"], f"{where}: cells")
+    cmap = _table(cells_path)
     if any(c not in cmap for c in ("x_m", "y_m", "area_m2")):
-        raise DeviceImportError(f"{folder / entry['cells']}: needs columns x_m, y_m, area_m2")
+        raise DeviceImportError(f"{cells_path}: needs columns x_m, y_m, area_m2")
     cells = np.stack([cmap["x_m"], cmap["y_m"], cmap["area_m2"]], 1)
     names = [f"p{i + 1}" for i in range(len(cells))]
     missing = [n for n in ("time", *names) if n not in cols]

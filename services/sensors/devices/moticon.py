@@ -61,11 +61,15 @@ def read_moticon(path: str | Path, foot_length_m: float) -> dict[str, InsoleStre
         if not ln.strip():
             continue
         cells = ln.split("\t")
-        try:
-            rows.append([float(c) if c.strip() else np.nan for c in cells]
-                        + [np.nan] * (len(cols) - len(cells)))
-        except ValueError:
-            raise DeviceImportError(f"{path}, line {n}: a value that is not a number") from None
+        row = []
+        for k, c in enumerate(cells):
+            try:
+                row.append(float(c) if c.strip() else np.nan)
+            except ValueError:
+                name = cols[k][0] if k < len(cols) else f"cell {k + 1}"
+                raise DeviceImportError(f"{path}, line {n}, column '{name}': {c[:20]!r} is "
+                                        "not a number") from None
+        rows.append(row + [np.nan] * (len(cols) - len(cells)))
     data = np.array(rows, dtype=float)
     if data.ndim != 2 or len(data) < 10:
         raise DeviceImportError(f"{path}: fewer than 10 samples")
