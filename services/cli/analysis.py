@@ -137,7 +137,7 @@ def import_opensim(
 
 def import_device(
     recording: Path = typer.Argument(..., help="raw recording folder (manifest.yaml + one CSV "
-                                               "per device)"),
+                                               "per device), or that folder as a .zip"),
     out: Path = typer.Option(..., help="SESSION.npz to write"),
 ) -> None:
     """Calibrate a raw wearable recording (watches, insoles) into a session."""

@@ -298,6 +298,12 @@ def test_a_zipped_recording_calibrates_and_a_bad_one_is_refused(tmp_path):
     out = tmp_path / "s.npz"
     cal = calibrate_archive(archive, out)
     assert load_and_validate(out) == [] and cal.session.num_frames > 600
+    app = typer.Typer()
+    register(app)
+    by_cli = tmp_path / "cli.npz"
+    r = CliRunner().invoke(app, ["import", "device", str(archive), "--out", str(by_cli)])
+    assert r.exit_code == 0, r.output
+    assert load_and_validate(by_cli) == [] and "left: scale" in r.output
     evil = tmp_path / "evil.zip"
     with zipfile.ZipFile(evil, "w") as z:
         z.writestr("../manifest.yaml", "devices: []\n")

@@ -28,8 +28,13 @@ def read_raw(path: str | Path) -> RawRecording:
 
 
 def import_device(path: str | Path, out: str | Path) -> Calibrated:
-    """Read a raw recording, calibrate it and write the session to `out` (.npz); nothing is
-    written when it cannot be calibrated."""
+    """Read a raw recording (a folder in the generic layout, or that folder as one .zip),
+    calibrate it and write the session to `out` (.npz); nothing is written when it cannot be
+    calibrated."""
+    if Path(path).is_file() and Path(path).suffix.lower() == ".zip":
+        from services.sensors.devices.archive import calibrate_archive
+
+        return calibrate_archive(path, out)
     cal = calibrate(read_raw(path))
     write_session(cal.session, out)
     return cal
