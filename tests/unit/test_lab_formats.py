@@ -202,3 +202,27 @@ def test_import_opensim_command_warns_and_takes_external_loads(src, tmp_path):
                                  "--height", "1.58", "--mass", "63.6", "--loads", str(xml)])
     assert r.exit_code == 0, r.output
     assert "warning: walk.trc: NumMarkers 108 in the header" in r.output
+
+
+def test_a_name_line_disagreeing_with_the_data_is_warned_and_the_data_kept(src, tmp_path):
+    """Names missing from the name line: the data's markers are kept, the unnamed ones called
+    M<k>; extra names are ignored. Both are warnings, not errors."""
+    from services.formats.opensim import read_trc
+
+    rec, _, _ = src
+    trc = corpus.trc(rec, tmp_path / "walk.trc", corpus.TrcStyle())
+    lines = trc.read_text().splitlines()
+    names = [n for n in lines[3].split("\t")[2:] if n]
+    _, want, _ = read_trc(trc)
+    for line, n_named, says in (
+            ("Frame#\tTime\t" + "\t\t\t".join(names[:-2]), len(names) - 2,
+             "unnamed markers called M"),
+            (lines[3] + "\t\tEXTRA1\t\tEXTRA2", len(names), "extra names ignored")):
+        bad = tmp_path / "names.trc"
+        bad.write_text("\n".join([*lines[:3], line, *lines[4:]]) + "\n")
+        notes: list[str] = []
+        _, got, _ = read_trc(bad, notes)
+        assert len(got) == len(want) and list(got)[:n_named] == names[:n_named]
+        for a, b in zip(got.values(), want.values(), strict=True):
+            np.testing.assert_array_equal(a, b)
+        assert len(notes) == 1 and says in notes[0] and "names.trc" in notes[0], notes
