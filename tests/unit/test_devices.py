@@ -309,6 +309,12 @@ def test_a_zipped_recording_calibrates_and_a_bad_one_is_refused(tmp_path):
         z.writestr("../manifest.yaml", "devices: []\n")
     with pytest.raises(DeviceImportError, match="leaves the archive"):
         calibrate_archive(evil, tmp_path / "x.npz")
+    many = tmp_path / "many.zip"
+    with zipfile.ZipFile(many, "w") as z:
+        for k in range(300):
+            z.writestr(f"walk/f{k}.csv", "")
+    with pytest.raises(DeviceImportError, match="holds 300 files; a recording has at most 256"):
+        calibrate_archive(many, tmp_path / "x.npz")
     (tmp_path / "junk.zip").write_bytes(b"PK not really")
     with pytest.raises(DeviceImportError, match="not a readable .zip"):
         calibrate_archive(tmp_path / "junk.zip", tmp_path / "x.npz")

@@ -12,6 +12,7 @@ from services.sensors.devices.generic import MANIFEST
 from services.sensors.devices.raw import DeviceImportError
 
 MAX_UNPACKED_BYTES = 2_000_000_000  # refuse archives that unpack past this (zip bombs)
+MAX_MEMBERS = 256  # a recording is a manifest and a file per device; more is not one
 
 
 def calibrate_archive(path: str | Path, out: str | Path) -> Calibrated:
@@ -25,6 +26,9 @@ def calibrate_archive(path: str | Path, out: str | Path) -> Calibrated:
         raise DeviceImportError(f"{path.name}: not a readable .zip ({e})") from None
     with zf, tempfile.TemporaryDirectory() as tmp:
         infos = zf.infolist()
+        if len(infos) > MAX_MEMBERS:
+            raise DeviceImportError(f"{path.name}: holds {len(infos)} files; a recording has "
+                                    f"at most {MAX_MEMBERS}")
         if sum(i.file_size for i in infos) > MAX_UNPACKED_BYTES:
             raise DeviceImportError(f"{path.name}: unpacks to more than "
                                     f"{MAX_UNPACKED_BYTES / 1e9:.0f} GB")
