@@ -15,14 +15,7 @@ A `ContactPlan` turns it into targets that a rigid body on a floor can follow:
   estimated landing, never below the floor.
 * **The root path** is the estimate's root moved by the load-weighted offset of the stance
   feet (estimate → pin), low-passed: the pelvis is where the estimated pose puts it over the
-  pinned feet, which also gives it a drift-free height. Vertically a stance foot's offset is
-  measured at the point it rolls about (the heel while its toes are up, the ball once its heel
-  rises), so a heel rise in the estimate does not pull the pelvis down by the ankle's rise.
-* **Reach.** The plan's stance feet stay flat where the person's heel rises, so late in a
-  step the trailing leg cannot reach its pinned foot from the estimate's pelvis height. The
-  height path is lowered wherever a stance leg would need its knee straighter than
-  REACH_KNEE_DEG: else the controller straightens that knee onto its limit, and the vertical
-  force collapses at the next heel strike.
+  pinned feet, which also gives it a drift-free height.
 
 Velocities and accelerations are central differences at the control rate.
 """
@@ -32,11 +25,10 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.ndimage import minimum_filter1d
 
 from services.analysis.events import clean_contact
 from services.body import rotations as rot
-from services.body.skeleton import FOOT_JOINTS, JOINT_INDEX, KEY_JOINTS, Skeleton, sole_points
+from services.body.skeleton import FOOT_JOINTS, KEY_JOINTS, Skeleton
 from services.dynamics.reference import Reference
 from services.motion.signals import smoothstep
 from services.motion.soles import contact_runs
@@ -47,11 +39,6 @@ SWING_CLEARANCE_M = 0.03
 FLAT_BLEND = 0.35  # share of a swing at each end over which the foot turns flat
 ROOT_CUTOFF_HZ = 3.0  # low-pass of the root correction (the load transfer between feet)
 ROOT_Z_CUTOFF_HZ = 4.0  # low-pass of the pelvis height path (twice the step frequency)
-ROLL_BLEND_M = 0.04  # heel − ball height over which the roll point moves from heel to ball
-REACH_KNEE_DEG = 8.0  # the least knee flexion a stance leg's reach assumes
-REACH_HOLD_S = 0.2  # a lowering of the height path is held this long before it is smoothed
-LEGS = tuple(tuple(JOINT_INDEX[f"{s}_{j}"] for j in ("hip", "knee", "ankle"))
-             for s in ("left", "right"))
 FOOT_KEYS = (KEY_JOINTS.index(FOOT_JOINTS[0]), KEY_JOINTS.index(FOOT_JOINTS[1]))
 
 
@@ -156,35 +143,6 @@ def _flat_swing_ends(quat: np.ndarray, runs: list[tuple[int, int]]) -> None:
         mid[:] = rot.quat_slerp(mid, np.broadcast_to(quat[a2], mid.shape), land)
 
 
-def sole_drop(skel: Skeleton, side: int, ankle: np.ndarray, quat: np.ndarray) -> np.ndarray:
-    """Per frame (T,) how far a foot (ankle (T, 3), rotation (T, 4)) stands above the floor
-    at the point it rolls about: its heel while the heel is the lower, its ball once the heel
-    is higher, blended over ROLL_BLEND_M of their height difference."""
-    sp = sole_points(skel, side)
-    heel = ankle[:, 2] + rot.quat_apply(quat, sp["heel"])[:, 2]
-    ball = ankle[:, 2] + rot.quat_apply(quat, sp["ball"])[:, 2]
-    w = smoothstep(np.clip(0.5 + (heel - ball) / ROLL_BLEND_M, 0.0, 1.0))
-    return (1.0 - w) * heel + w * ball
-
-
-def reach_limit(root: np.ndarray, joint_rel: np.ndarray, skel: Skeleton, feet: np.ndarray,
-                stance: np.ndarray, fps: float) -> np.ndarray:
-    """The root height path (T,) lowered where a stance leg, hip at root + joint_rel (T, 24, 3)
-    and ankle at its pinned target feet (T, 2, 3), could not reach with the knee bent at least
-    REACH_KNEE_DEG: each lowering held over REACH_HOLD_S, then low-passed as the height path."""
-    cos = float(np.cos(np.radians(REACH_KNEE_DEG)))
-    cut = np.zeros(root.shape[0])
-    for side, (hip, knee, ankle) in enumerate(LEGS):
-        thigh = float(np.linalg.norm(skel.offsets[knee]))
-        shank = float(np.linalg.norm(skel.offsets[ankle]))
-        reach2 = thigh * thigh + shank * shank + 2.0 * thigh * shank * cos
-        across2 = np.sum((root[:, :2] + joint_rel[:, hip, :2] - feet[:, side, :2]) ** 2, axis=1)
-        top = feet[:, side, 2] + np.sqrt(np.maximum(reach2 - across2, 0.0)) - joint_rel[:, hip, 2]
-        cut = np.where(stance[:, side], np.minimum(cut, top - root[:, 2]), cut)
-    cut = minimum_filter1d(cut, max(1, round(REACH_HOLD_S * fps)))
-    return root[:, 2] + lowpass(cut, fps, ROOT_Z_CUTOFF_HZ, order=2, padtype="even")
-
-
 def _load_share(ref: Reference, stance: np.ndarray) -> np.ndarray:
     st = stance.astype(np.float64)
     w = st * np.maximum(ref.insole_grf, 1.0) if ref.has_insoles else st
@@ -202,22 +160,18 @@ def build_plan(ref: Reference) -> ContactPlan:
     offsets = np.zeros_like(feet)
     quat = np.empty((ref.num_frames, 2, 4))
     phase = np.zeros((ref.num_frames, 2))
-    lift = np.zeros_like(feet)  # per foot the offsets the root correction takes
     for side, j in enumerate(FOOT_JOINTS):
         ankle = est_root + ref.joint_rel[:, j]
         pin_z = float(skel.rest_positions[j, 2])  # flat-foot ankle height
         feet[:, side], offsets[:, side], phase[:, side], runs = _foot_offsets(
             ankle, stance[:, side], pin_z)
-        lift[:, side] = offsets[:, side]
-        st = stance[:, side]
-        lift[st, side, 2] = -sole_drop(skel, side, ankle[st], ref.global_quat[st, j])
         quat[:, side] = ref.global_quat[:, j]
         yaw = np.unwrap(rot.heading_angle(ref.global_quat[:, j]))
         for a, b in runs:
             quat[a : b + 1, side] = rot.quat_about_z(np.float64(np.median(yaw[a : b + 1])))
         _flat_swing_ends(quat[:, side], runs)
     load = _load_share(ref, stance)
-    correction = (load[..., None] * lift).sum(axis=1)
+    correction = (load[..., None] * offsets).sum(axis=1)
     anyone = load.sum(axis=1) > 0.5
     if anyone.any():
         frames = np.arange(ref.num_frames)
@@ -230,7 +184,6 @@ def build_plan(ref: Reference) -> ContactPlan:
     # the estimate's pelvis height is noisy (vertical accelerations of 8 m/s² and more, where
     # walking has about 3): its height path is low-passed at the step frequency's harmonics
     root[:, 2] = lowpass(root[:, 2], fps, ROOT_Z_CUTOFF_HZ, order=2, padtype="even")
-    root[:, 2] = reach_limit(root, ref.joint_rel, skel, feet, stance, fps)
     root_vel = np.gradient(root, dt, axis=0)
     foot_vel = np.gradient(feet, dt, axis=0)
     foot_vel[stance] = 0.0

@@ -11,7 +11,7 @@ from services.body import humanoid as hum
 
 # Bumped whenever the QP base's behaviour changes (gains, plan, footholds, the residual's
 # bounds): a training checkpoint made on another version of the base refuses to resume.
-QP_BASE_VERSION = 3
+QP_BASE_VERSION = 2
 
 # the residual DynamicsNet adds to the QP's task targets (`WbcResidual.from_action`)
 ACTION_LAYOUT: tuple[tuple[str, int], ...] = (("root", 3), ("landing", 4),
