@@ -176,7 +176,11 @@ def draw_gait(
     excursion, 4.5–7.5 cm at 1.1 m/s, is above the normative 2.7–4.8 cm over 0.7–1.6 m/s of
     Orendurff et al. 2004; people differ, so the scale is drawn rather than fixed), and the
     swing's velocity peak moved by swing_lag −1–2 (the template's cubic swing decelerates from
-    mid-swing on; gait-lab ankles keep accelerating later and stop more sharply)."""
+    mid-swing on; gait-lab ankles keep accelerating later and stop more sharply), and the
+    foot's descent in late swing brought forward by landing_lead 0–0.15 (the template's
+    ankle comes down slowly over the whole last third of swing, ≈ 4 m/s² of deceleration;
+    gait-lab ankles descend at 0.5–0.9 m/s, stop 8–15 m/s² hard about 0.1 s before contact
+    and approach the floor slowly; 0.14 reproduces that, 0 is the template)."""
     speed = _draw_speed(rng, pathology)
     ratio = float(np.clip(rng.lognormal(0.0, CADENCE_SD), 0.8, 1.25))
     if pathology is not None and pathology.kind == "shuffling":
@@ -195,6 +199,7 @@ def draw_gait(
         knee_flexion_scale=float(rng.uniform(0.95, 1.2)),
         vertical_scale=float(rng.uniform(0.45, 1.0)),
         swing_lag=float(rng.uniform(-1.0, 2.0)),
+        landing_lead=float(rng.uniform(0.0, 0.15)),
         pathology=pathology,
     )
 

@@ -31,6 +31,8 @@ _EPS_T = 1e-4  # s, for one-sided derivatives at contact changes
 _LIFT_PEAK = 1.0 / 3.0  # the lift bump s²(1−s)⁴ peaks a third into swing
 _LIFT_NORM = (1.0 / 9.0) * (2.0 / 3.0) ** 4
 _TOE_RETURN = 0.5  # fraction of swing over which the toes leave / reach their contact angle
+_LEAD_NORM = 0.75**6 * 0.25**2  # the peak of s⁶(1−s)² (at s = 0.75)
+LANDING_LEAD_MAX = 0.15  # landing_progress is monotonic below 0.1545
 Q_LANDING = 1.0  # foot pitch rate at touch-down, in units of pitch_on / dur_on
 Q_LIFT = 2.5  # foot pitch rate at lift-off, in units of pitch_off / dur_off
 PUSH_OFF_MAX = np.radians(75.0)  # steepest toe-off foot pitch
@@ -71,8 +73,8 @@ class StanceTable:
     floor); pitch_on / dur_on: the landing roll (from pitch_on to flat over dur_on s);
     pitch_off / dur_off: the lift roll (from flat to pitch_off over the last dur_off s);
     knee_off: knee flexion wanted at lift-off (0: none; see `push_off_pitch`);
-    knee_peak, clearance, bow, swing_lag: the swing that ends at this stance (swing_lag: see
-    `swing_progress`)."""
+    knee_peak, clearance, bow, swing_lag, landing_lead: the swing that ends at this stance
+    (swing_lag: see `swing_progress`; landing_lead: see `landing_progress`)."""
 
     t_on: np.ndarray
     t_off: np.ndarray
@@ -88,6 +90,7 @@ class StanceTable:
     clearance: np.ndarray
     bow: np.ndarray
     swing_lag: np.ndarray | None = None
+    landing_lead: np.ndarray | None = None
 
     def __len__(self) -> int:
         return int(self.t_on.shape[0])
@@ -99,7 +102,8 @@ class FootTrack:
 
     pos (N, 3) ankle joint; yaw, pitch, toe (N,) rad; contact (N,) bool; swing (N,) index of the
     swing a frame is in (-1 in stance); phase (N,) fraction of that swing. Per swing (J,):
-    t0, t1 (lift-off, touch-down), knee_peak (rad), clearance (m)."""
+    t0, t1 (lift-off, touch-down), knee_peak (rad), clearance (m), landing_lead (the vertical
+    progress warp, `landing_progress`; None: none)."""
 
     pos: np.ndarray
     yaw: np.ndarray
@@ -112,6 +116,13 @@ class FootTrack:
     t1: np.ndarray
     knee_peak: np.ndarray
     clearance: np.ndarray
+    landing_lead: np.ndarray | None = None
+
+    def vertical_phase(self, j: np.ndarray, s: np.ndarray) -> np.ndarray:
+        """The vertical progress of swing j[i] at fraction s[i] (s itself without a lead)."""
+        if self.landing_lead is None:
+            return s
+        return landing_progress(s, self.landing_lead[j])
 
     def quat(self) -> np.ndarray:
         """Global rotation of the ankle body, (N, 4)."""
@@ -181,6 +192,25 @@ def swing_progress(s: np.ndarray, lag: np.ndarray) -> np.ndarray:
     return s - lag * s * s * (1.0 - s) ** 2
 
 
+def landing_progress(s: np.ndarray, lead: np.ndarray) -> np.ndarray:
+    """The vertical progress parameter of a swing at fractions s: s + lead · s⁶(1−s)² / its
+    peak (at s = 0.75), the same ends and end rates as s (lift-off and touch-down states
+    kept); lead > 0 brings the foot down earlier in late swing: a faster descent, then a sharp
+    deceleration to a slow last approach to the floor (terminal swing as gait-lab ankles show
+    it). Early swing and the lift hardly change. Monotonic for 0 ≤ lead ≤ LANDING_LEAD_MAX."""
+    return s + lead * s**6 * (1.0 - s) ** 2 / _LEAD_NORM
+
+
+def _landing_inverse(v: float, lead: np.ndarray) -> np.ndarray:
+    """The fractions s (per lead) at which landing_progress(s, lead) = v (bisection)."""
+    lo, hi = np.zeros_like(lead), np.ones_like(lead)
+    for _ in range(40):
+        mid = 0.5 * (lo + hi)
+        below = landing_progress(mid, lead) < v
+        lo, hi = np.where(below, mid, lo), np.where(below, hi, mid)
+    return 0.5 * (lo + hi)
+
+
 def clearance_bump(s: np.ndarray) -> np.ndarray:
     """Symmetric bump 16 s²(1−s)²: 0 with zero slope at both ends, 1 at mid-swing."""
     return 16.0 * s * s * (1.0 - s) ** 2
@@ -196,6 +226,9 @@ def base_track(geo: FootGeometry, tab: StanceTable, t: np.ndarray, side_sign: fl
     swing = np.where(contact, -1, k)
     phase = np.zeros_like(t)
     J = K - 1
+    lead = None
+    if tab.landing_lead is not None and np.any(tab.landing_lead):
+        lead = np.clip(tab.landing_lead[1:], 0.0, LANDING_LEAD_MAX)
     t0, t1 = tab.t_off[:J], tab.t_on[1:]
     if J > 0 and (~contact).any():
         ks, kn = np.arange(J), np.arange(1, K)
@@ -216,6 +249,9 @@ def base_track(geo: FootGeometry, tab: StanceTable, t: np.ndarray, side_sign: fl
         if tab.swing_lag is not None and np.any(tab.swing_lag):
             u = swing_progress(s, tab.swing_lag[1:][j])
             pos[m, :2] = _hermite(u, p0[j], v0[j], p1[j], v1[j], dur)[:, :2]
+        if lead is not None:
+            v = landing_progress(s, lead[j])
+            pos[m, 2] = _hermite(v, p0[j, 2], v0[j, 2], p1[j, 2], v1[j, 2], dur)
         pitch[m] = _hermite(s, th0[j], w0[j], th1[j], w1[j], dur)
         # toes: leave their lift-off angle over the first part of swing, take their
         # touch-down angle over the last part (each a Hermite with matched end rates)
@@ -243,6 +279,7 @@ def base_track(geo: FootGeometry, tab: StanceTable, t: np.ndarray, side_sign: fl
         t1=t1,
         knee_peak=tab.knee_peak[1:].copy(),
         clearance=tab.clearance[1:].copy(),
+        landing_lead=lead,
     )
 
 
@@ -269,9 +306,10 @@ def add_lift(track: FootTrack, geo: FootGeometry, lift: np.ndarray) -> None:
     if not m.any():
         return
     j, s = track.swing[m], track.phase[m]
-    z = track.pos[m, 2] + lift[j] * lift_bump(s)
+    v = track.vertical_phase(j, s)
+    z = track.pos[m, 2] + lift[j] * lift_bump(v)
     low = sole_heights(geo, z, track.pitch[m], track.toe[m]).min(axis=-1)
-    bump = clearance_bump(s)
+    bump = clearance_bump(v)
     ok = bump > 1e-3
     need = np.zeros_like(lift)
     np.maximum.at(need, j[ok], (track.clearance[j[ok]] * bump[ok] - low[ok]) / bump[ok])
@@ -281,7 +319,9 @@ def add_lift(track: FootTrack, geo: FootGeometry, lift: np.ndarray) -> None:
 def lift_probe(track: FootTrack, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Times (J,) at which each swing's lift bump peaks, and the base ankle position there (J, 3)
     (interpolated between the frames at times t)."""
-    t_pk = track.t0 + _LIFT_PEAK * (track.t1 - track.t0)
+    s_pk = (np.full(track.t0.shape, _LIFT_PEAK) if track.landing_lead is None
+            else _landing_inverse(_LIFT_PEAK, track.landing_lead))
+    t_pk = track.t0 + s_pk * (track.t1 - track.t0)
     pos = np.stack([np.interp(t_pk, t, track.pos[:, d]) for d in range(3)], axis=-1)
     return t_pk, pos
 

@@ -44,6 +44,7 @@ class _Stance:
     clearance: float = 0.0
     bow: float = 0.0
     swing_lag: float = 0.0
+    landing_lead: float = 0.0
 
 
 @dataclass
@@ -224,6 +225,7 @@ class PlannerState:
         clearance: float,
         bow: float = 0.0,
         swing_lag: float = 0.0,
+        landing_lead: float = 0.0,
     ) -> None:
         prev = self._foot(side)
         if t <= prev.t_off:
@@ -240,6 +242,7 @@ class PlannerState:
                 clearance=clearance,
                 bow=bow,
                 swing_lag=swing_lag,
+                landing_lead=landing_lead,
             )
         )
 

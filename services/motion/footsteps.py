@@ -186,7 +186,7 @@ class Planner(PlannerState):
                 knee,
                 g.clearance * (1.2 if backward else 1.0),
                 g.bow[side],
-                0.0 if backward or closing else g.swing_lag,
+                *((0.0, 0.0) if backward or closing else (g.swing_lag, g.landing_lead)),
             )
             strikes.append(t_land)
             amp = 0.0 if closing else (0.5 if i == 1 else 1.0)
@@ -315,6 +315,7 @@ class Planner(PlannerState):
                     "clearance",
                     "bow",
                     "swing_lag",
+                    "landing_lead",
                 )
             }
             tables.append(StanceTable(**col))

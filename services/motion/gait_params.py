@@ -78,7 +78,9 @@ class GaitParams:
     vertical_scale the pelvis's vertical excursion over the gait cycle (1: as far as the legs'
     reach lets it drop in double support; lower: the mid-stance peaks come down, the stance
     knee bends more); swing_lag when in swing the foot moves fastest (0: the template's
-    cubic; > 0 later, with a sharper deceleration before touch-down; < 0 earlier).
+    cubic; > 0 later, with a sharper deceleration before touch-down; < 0 earlier);
+    landing_lead how much earlier in swing the foot comes down towards the floor (0: the
+    template's; up to 0.15: a faster descent and a sharp stop before a slow last approach).
     """
 
     speed: float = 1.3
@@ -95,6 +97,7 @@ class GaitParams:
     knee_flexion_scale: float = 1.0
     vertical_scale: float = 1.0
     swing_lag: float = 0.0
+    landing_lead: float = 0.0
     pathology: Pathology | None = None
 
     def __post_init__(self) -> None:
@@ -123,6 +126,8 @@ class GaitParams:
             raise ValueError(f"GaitParams.vertical_scale={self.vertical_scale} outside 0.2–1")
         if not -3.0 <= self.swing_lag <= 3.0:
             raise ValueError(f"GaitParams.swing_lag={self.swing_lag} outside −3–3")
+        if not 0.0 <= self.landing_lead <= 0.15:
+            raise ValueError(f"GaitParams.landing_lead={self.landing_lead} outside 0–0.15")
         if self.stance_fraction is not None and not 0.52 <= self.stance_fraction <= 0.8:
             raise ValueError(f"GaitParams.stance_fraction={self.stance_fraction} outside 0.52–0.80")
 
@@ -156,6 +161,7 @@ class GaitCycle:
     bob: float  # nominal pelvis drop in double support below mid-stance, m
     vertical_scale: float  # scale on the pelvis's vertical excursion (GaitParams)
     swing_lag: float  # the swing's horizontal progress warp (foot_motion.swing_progress)
+    landing_lead: float  # the swing's vertical progress warp (foot_motion.landing_progress)
     pelvis_rotation: float  # transverse rotation amplitude
     pelvis_list: tuple[float, float]  # swing-side drop during single support on this side
     hip_hike: tuple[float, float]  # swing-side raise while this side swings (stiff knee)
@@ -254,6 +260,7 @@ def resolve_gait(p: GaitParams, subject: Subject) -> GaitCycle:
         bob=(0.018 + 0.012 * v) * k,
         vertical_scale=p.vertical_scale,
         swing_lag=p.swing_lag,
+        landing_lead=p.landing_lead,
         pelvis_rotation=_deg(1.5 + 2.7 * v),
         pelvis_list=(per["list"][0], per["list"][1]),
         hip_hike=(per["hike"][0], per["hike"][1]),

@@ -1,5 +1,6 @@
-"""A walk's vertical_scale (the pelvis excursion shrinks) and swing_lag (the swing foot's
-velocity peak moves): the stance feet stay planted."""
+"""A walk's vertical_scale (the pelvis excursion shrinks), swing_lag (the swing foot's
+velocity peak moves) and landing_lead (the swing foot comes down earlier): the stance feet stay
+planted."""
 
 from __future__ import annotations
 
@@ -7,6 +8,7 @@ import numpy as np
 import pytest
 
 from services.motion.activities import Stand, Walk, draw_gait, draw_subject
+from services.motion.foot_motion import LANDING_LEAD_MAX, landing_progress
 from services.motion.gait_params import GaitParams, Subject
 from services.motion.procedural import generate
 from services.motion.soles import stance_slides
@@ -15,8 +17,9 @@ from services.signals import second_difference
 SUBJECT = Subject(1.72, 70.0)
 
 
-def _walk(scale: float, lag: float = 0.0):
-    gait = GaitParams(speed=1.1, cadence=108.0, vertical_scale=scale, swing_lag=lag)
+def _walk(scale: float, lag: float = 0.0, lead: float = 0.0):
+    gait = GaitParams(speed=1.1, cadence=108.0, vertical_scale=scale, swing_lag=lag,
+                      landing_lead=lead)
     return generate([Stand(0.6), Walk(14, gait), Stand(0.6)], SUBJECT, 60.0)
 
 
@@ -62,3 +65,48 @@ def test_swing_lag_moves_the_velocity_peak_and_keeps_the_feet() -> None:
         np.testing.assert_array_equal(m.contact, base.contact)
     with pytest.raises(ValueError, match="swing_lag"):
         GaitParams(swing_lag=4.0)
+
+
+def test_landing_progress_keeps_the_ends_and_is_monotonic() -> None:
+    s = np.linspace(0.0, 1.0, 20001)
+    for lead in (0.05, LANDING_LEAD_MAX):
+        u = landing_progress(s, np.full_like(s, lead))
+        assert u[0] == 0.0 and u[-1] == 1.0
+        du = np.diff(u) / np.diff(s)
+        assert du.min() > 0.0  # monotonic
+        assert abs(du[0] - 1.0) < 1e-3 and abs(du[-1] - 1.0) < 1e-3  # end rates kept
+        assert u[15000] > s[15000] + 0.9 * lead  # three quarters in, the lead is near its peak
+
+
+def _late_swing(m) -> tuple[float, float]:
+    """Median over the left swings of the ankle's height above its touch-down height at 85 %
+    of swing (m) and of the largest upward acceleration in the last half of swing (m/s²)."""
+    z = m.global_pose()[0][:, 7, 2]
+    acc = second_difference(z, m.fps)
+    c = m.contact[:, 0] > 0.5
+    off = np.flatnonzero(c[:-1] & ~c[1:]) + 1
+    on = np.flatnonzero(~c[:-1] & c[1:]) + 1
+    height, stop = [], []
+    for a in off[1:-1]:
+        b = on[on > a][0]
+        height.append(z[a + int(0.85 * (b - a))] - z[b])
+        stop.append(acc[a + (b - a) // 2:b].max())
+    return float(np.median(height)), float(np.median(stop))
+
+
+def test_landing_lead_brings_the_foot_down_earlier_and_keeps_the_feet() -> None:
+    base, lead = _walk(1.0), _walk(1.0, lead=0.14)
+    h0, a0 = _late_swing(base)
+    h1, a1 = _late_swing(lead)
+    assert h1 < 0.6 * h0  # closer to the floor late in swing
+    assert a1 > 1.5 * a0  # a harder stop of the descent
+    assert max(s[3] for s in stance_slides(lead)) <= 0.005
+    np.testing.assert_array_equal(lead.contact, base.contact)
+
+
+def test_landing_lead_is_drawn_and_checked() -> None:
+    rng = np.random.default_rng(5)
+    leads = [draw_gait(rng, draw_subject(rng), None).landing_lead for _ in range(200)]
+    assert min(leads) >= 0.0 and max(leads) <= LANDING_LEAD_MAX and np.std(leads) > 0.03
+    with pytest.raises(ValueError, match="landing_lead"):
+        GaitParams(landing_lead=0.2)
