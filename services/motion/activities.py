@@ -180,7 +180,10 @@ def draw_gait(
     foot's descent in late swing brought forward by landing_lead 0–0.15 (the template's
     ankle comes down slowly over the whole last third of swing, ≈ 4 m/s² of deceleration;
     gait-lab ankles descend at 0.5–0.9 m/s, stop 8–15 m/s² hard about 0.1 s before contact
-    and approach the floor slowly; 0.14 reproduces that, 0 is the template)."""
+    and approach the floor slowly; 0.14 reproduces that, 0 is the template), and the foot's
+    pitch rate at toe-off lift_rate 2.5–6 times its mean over the lift roll (the template's
+    2.5 has the ankle at 0.8–1.0 m/s when the toes leave the floor at 1.1 m/s walking;
+    gait-lab ankles are at ≈ 1.5 m/s, their heel rising later and faster)."""
     speed = _draw_speed(rng, pathology)
     ratio = float(np.clip(rng.lognormal(0.0, CADENCE_SD), 0.8, 1.25))
     if pathology is not None and pathology.kind == "shuffling":
@@ -200,6 +203,7 @@ def draw_gait(
         vertical_scale=float(rng.uniform(0.45, 1.0)),
         swing_lag=float(rng.uniform(-1.0, 2.0)),
         landing_lead=float(rng.uniform(0.0, 0.15)),
+        lift_rate=float(rng.uniform(2.5, 6.0)),
         pathology=pathology,
     )
 

@@ -34,7 +34,8 @@ _TOE_RETURN = 0.5  # fraction of swing over which the toes leave / reach their c
 _LEAD_NORM = 0.75**6 * 0.25**2  # the peak of s⁶(1−s)² (at s = 0.75)
 LANDING_LEAD_MAX = 0.15  # landing_progress is monotonic below 0.1545
 Q_LANDING = 1.0  # foot pitch rate at touch-down, in units of pitch_on / dur_on
-Q_LIFT = 2.5  # foot pitch rate at lift-off, in units of pitch_off / dur_off
+Q_LIFT = 2.5  # the template's foot pitch rate at lift-off, in units of pitch_off / dur_off
+LIFT_RATE_MAX = 6.0  # the steepest lift roll (all s⁶), same units
 PUSH_OFF_MAX = np.radians(75.0)  # steepest toe-off foot pitch
 PUSH_OFF_PLAN = np.radians(68.0)  # the pitch the pelvis height leaves room for
 
@@ -71,7 +72,8 @@ class StanceTable:
 
     t_on / t_off: touch-down and lift-off times; x, y, yaw: the flat footprint (ankle over the
     floor); pitch_on / dur_on: the landing roll (from pitch_on to flat over dur_on s);
-    pitch_off / dur_off: the lift roll (from flat to pitch_off over the last dur_off s);
+    pitch_off / dur_off / lift_rate: the lift roll (from flat to pitch_off over the last dur_off
+    s, pitch rate at lift-off lift_rate · pitch_off / dur_off; None: Q_LIFT);
     knee_off: knee flexion wanted at lift-off (0: none; see `push_off_pitch`);
     knee_peak, clearance, bow, swing_lag, landing_lead: the swing that ends at this stance
     (swing_lag: see `swing_progress`; landing_lead: see `landing_progress`)."""
@@ -91,6 +93,7 @@ class StanceTable:
     bow: np.ndarray
     swing_lag: np.ndarray | None = None
     landing_lead: np.ndarray | None = None
+    lift_rate: np.ndarray | None = None
 
     def __len__(self) -> int:
         return int(self.t_on.shape[0])
@@ -138,9 +141,13 @@ def _landing_profile(s: np.ndarray) -> np.ndarray:
     return (2 * s**3 - 3 * s**2 + 1) - Q_LANDING * (s**3 - 2 * s**2 + s)
 
 
-def _lift_profile(s: np.ndarray) -> np.ndarray:
-    """0 → 1 over the lift roll: flat at heel-off, slope Q_LIFT at lift-off."""
-    return (3 * s**2 - 2 * s**3) + Q_LIFT * (s**3 - s**2)
+def _lift_profile(s: np.ndarray, rate: np.ndarray | float = Q_LIFT) -> np.ndarray:
+    """0 → 1 over the lift roll: flat at heel-off, slope `rate` (Q_LIFT–LIFT_RATE_MAX) at
+    lift-off: the template's cubic blended with s⁶ (the heel rising later and faster, so the
+    ankle is already swinging forward while the toes are still on the floor). Monotonic."""
+    mix = (np.asarray(rate) - Q_LIFT) / (LIFT_RATE_MAX - Q_LIFT)
+    cubic = (3 * s**2 - 2 * s**3) + Q_LIFT * (s**3 - s**2)
+    return (1.0 - mix) * cubic + mix * s**6
 
 
 def _stance_pose(
@@ -148,6 +155,7 @@ def _stance_pose(
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Ankle position (n, 3), pitch and toe angle (n,) of stance k[i] at time t[i]."""
     dur_on, dur_off = tab.dur_on[k], tab.dur_off[k]
+    rate = Q_LIFT if tab.lift_rate is None else np.clip(tab.lift_rate[k], Q_LIFT, LIFT_RATE_MAX)
     u = t - tab.t_on[k]
     w = tab.t_off[k] - t
     s_on = np.clip(np.divide(u, dur_on, out=np.ones_like(u), where=dur_on > 0), 0.0, 1.0)
@@ -155,7 +163,7 @@ def _stance_pose(
     pitch = np.where(
         u < dur_on,
         tab.pitch_on[k] * _landing_profile(s_on),
-        np.where(w < dur_off, tab.pitch_off[k] * _lift_profile(s_off), 0.0),
+        np.where(w < dur_off, tab.pitch_off[k] * _lift_profile(s_off, rate), 0.0),
     )
     pivot = np.where((pitch < 0)[:, None], geo.heel, geo.toe_joint)
     c, s = np.cos(pitch), np.sin(pitch)

@@ -10,7 +10,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from services.body.skeleton import Skeleton
-from services.motion.foot_motion import FootGeometry, foot_geometry
+from services.motion.foot_motion import Q_LIFT, FootGeometry, foot_geometry
 from services.motion.gait_params import Subject
 from services.motion.leg_ik import LegGeometry, leg_geometry
 
@@ -45,6 +45,7 @@ class _Stance:
     bow: float = 0.0
     swing_lag: float = 0.0
     landing_lead: float = 0.0
+    lift_rate: float = Q_LIFT
 
 
 @dataclass
@@ -200,7 +201,8 @@ class PlannerState:
     # ---- stances ----------------------------------------------------------------------------
 
     def _lift(
-        self, side: int, t: float, pitch: float = 0.0, dur: float = 0.0, knee: float = 0.0
+        self, side: int, t: float, pitch: float = 0.0, dur: float = 0.0, knee: float = 0.0,
+        rate: float = Q_LIFT,
     ) -> np.ndarray:
         s = self._foot(side)
         if t <= s.t_on:
@@ -210,7 +212,7 @@ class PlannerState:
         span = t - (s.t_on if s.t_on > -FAR else self.t)
         dur = min(dur, 0.45 * span) if pitch else 0.0
         s.dur_on = min(s.dur_on, 0.45 * span)
-        s.t_off, s.pitch_off, s.dur_off, s.knee_off = t, pitch, dur, knee
+        s.t_off, s.pitch_off, s.dur_off, s.knee_off, s.lift_rate = t, pitch, dur, knee, rate
         return np.array([s.x, s.y])
 
     def _land(

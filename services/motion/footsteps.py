@@ -156,7 +156,7 @@ class Planner(PlannerState):
             pitch_off, dur_off, pitch_on, dur_on = _rockers(g, side, stance_nom, i == 1, closing,
                                                             backward)
             knee_off = 0.0 if backward else g.knee_toe_off[side] * (0.7 if i == 1 else 1.0)
-            lift_from = self._lift(side, t_lift, pitch_off, dur_off, knee_off)
+            lift_from = self._lift(side, t_lift, pitch_off, dur_off, knee_off, g.lift_rate)
             knee = g.knee_peak[side] * (0.8 if backward or closing else 1.0)
             self._single_support_key(
                 0.5 * (t_lift + t_land) - SUPPORT_LEAD * g.step_time,
@@ -316,6 +316,7 @@ class Planner(PlannerState):
                     "bow",
                     "swing_lag",
                     "landing_lead",
+                    "lift_rate",
                 )
             }
             tables.append(StanceTable(**col))

@@ -80,7 +80,10 @@ class GaitParams:
     knee bends more); swing_lag when in swing the foot moves fastest (0: the template's
     cubic; > 0 later, with a sharper deceleration before touch-down; < 0 earlier);
     landing_lead how much earlier in swing the foot comes down towards the floor (0: the
-    template's; up to 0.15: a faster descent and a sharp stop before a slow last approach).
+    template's; up to 0.15: a faster descent and a sharp stop before a slow last approach);
+    lift_rate the foot's pitch rate at toe-off in units of its mean over the lift roll (2.5:
+    the template's; up to 6: the heel rises late and fast, the ankle swinging forward before
+    the toes leave the floor).
     """
 
     speed: float = 1.3
@@ -98,6 +101,7 @@ class GaitParams:
     vertical_scale: float = 1.0
     swing_lag: float = 0.0
     landing_lead: float = 0.0
+    lift_rate: float = 2.5
     pathology: Pathology | None = None
 
     def __post_init__(self) -> None:
@@ -128,6 +132,8 @@ class GaitParams:
             raise ValueError(f"GaitParams.swing_lag={self.swing_lag} outside −3–3")
         if not 0.0 <= self.landing_lead <= 0.15:
             raise ValueError(f"GaitParams.landing_lead={self.landing_lead} outside 0–0.15")
+        if not 2.5 <= self.lift_rate <= 6.0:
+            raise ValueError(f"GaitParams.lift_rate={self.lift_rate} outside 2.5–6")
         if self.stance_fraction is not None and not 0.52 <= self.stance_fraction <= 0.8:
             raise ValueError(f"GaitParams.stance_fraction={self.stance_fraction} outside 0.52–0.80")
 
@@ -162,6 +168,7 @@ class GaitCycle:
     vertical_scale: float  # scale on the pelvis's vertical excursion (GaitParams)
     swing_lag: float  # the swing's horizontal progress warp (foot_motion.swing_progress)
     landing_lead: float  # the swing's vertical progress warp (foot_motion.landing_progress)
+    lift_rate: float  # the toe-off pitch rate (foot_motion._lift_profile)
     pelvis_rotation: float  # transverse rotation amplitude
     pelvis_list: tuple[float, float]  # swing-side drop during single support on this side
     hip_hike: tuple[float, float]  # swing-side raise while this side swings (stiff knee)
@@ -261,6 +268,7 @@ def resolve_gait(p: GaitParams, subject: Subject) -> GaitCycle:
         vertical_scale=p.vertical_scale,
         swing_lag=p.swing_lag,
         landing_lead=p.landing_lead,
+        lift_rate=p.lift_rate,
         pelvis_rotation=_deg(1.5 + 2.7 * v),
         pelvis_list=(per["list"][0], per["list"][1]),
         hip_hike=(per["hike"][0], per["hike"][1]),

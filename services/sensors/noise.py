@@ -14,7 +14,10 @@ Applied to the clean arrays of `synth.clean_signals`, per sequence:
   white noise acc_white and a bias random walk acc_bias_rw (from zero) act in the sensor frame.
   Watches and foot pods sit further off the modelled point than that: wrist_mount_m and
   foot_mount_m add a constant offset per axis (a watch a few cm up the forearm and on its
-  back, a foot IMU on the instep or laces), and wrist_misalign_deg a strap rotation.
+  back, a foot IMU on the instep or laces), wrist_misalign_deg a strap rotation and
+  foot_misalign_deg a pod's rotation on the shoe (its yaw turns the feet's mean forward axis,
+  the network's heading frame, off the walking direction, as an asymmetric foot progression
+  angle does).
 * skin motion: the sensor sits on soft tissue that moves against the bone, a damped spring
   (SKIN_HZ, SKIN_DAMPING) driven by the segment's acceleration whose static sag is |N(0,
   skin_m_per_g)| per g, per sensor and axis; the sensor point moves by that displacement and
@@ -58,6 +61,7 @@ class NoiseModel(BaseModel):
     wrist_mount_m: float = Field(0.015, ge=0, description="watch offset, m per axis")
     foot_mount_m: float = Field(0.02, ge=0, description="foot IMU offset, m per axis")
     wrist_misalign_deg: float = Field(4.0, ge=0, description="watch strap rotation, per axis")
+    foot_misalign_deg: float = Field(6.0, ge=0, description="foot pod rotation, per axis")
     skin_m_per_g: float = Field(0.002, ge=0, description="soft-tissue sag per g of acceleration")
     grf_gain: float = Field(0.03, ge=0, description="per-foot force gain error, fraction")
     grf_white_n: float = Field(5.0, ge=0, description="force white noise, N")
@@ -79,6 +83,7 @@ class NoiseModel(BaseModel):
 
         mis_aa = rng.normal(0.0, self.misalign_deg * deg, (S, 3))
         mis_aa[list(WRISTS)] += rng.normal(0.0, self.wrist_misalign_deg * deg, (2, 3))
+        mis_aa[list(FEET)] += rng.normal(0.0, self.foot_misalign_deg * deg, (2, 3))
         mis = rot.axis_angle_to_quat(mis_aa)
         steps = rng.normal(0.0, 1.0, (T, S, 3)) * np.sqrt(dt) * deg
         steps[..., :2] *= self.drift_tilt_deg_rt_s

@@ -1,6 +1,6 @@
 """A walk's vertical_scale (the pelvis excursion shrinks), swing_lag (the swing foot's
-velocity peak moves) and landing_lead (the swing foot comes down earlier): the stance feet stay
-planted."""
+velocity peak moves), landing_lead (the swing foot comes down earlier) and lift_rate (the heel
+rises later and faster): the stance feet stay planted."""
 
 from __future__ import annotations
 
@@ -17,9 +17,9 @@ from services.signals import second_difference
 SUBJECT = Subject(1.72, 70.0)
 
 
-def _walk(scale: float, lag: float = 0.0, lead: float = 0.0):
+def _walk(scale: float, lag: float = 0.0, lead: float = 0.0, rate: float = 2.5):
     gait = GaitParams(speed=1.1, cadence=108.0, vertical_scale=scale, swing_lag=lag,
-                      landing_lead=lead)
+                      landing_lead=lead, lift_rate=rate)
     return generate([Stand(0.6), Walk(14, gait), Stand(0.6)], SUBJECT, 60.0)
 
 
@@ -110,3 +110,23 @@ def test_landing_lead_is_drawn_and_checked() -> None:
     assert min(leads) >= 0.0 and max(leads) <= LANDING_LEAD_MAX and np.std(leads) > 0.03
     with pytest.raises(ValueError, match="landing_lead"):
         GaitParams(landing_lead=0.2)
+
+
+def _lift_off_speed(m) -> float:
+    """Median horizontal speed (m/s) of the left ankle over the last frame before lift-off."""
+    pos = m.global_pose()[0][:, 7, :2]
+    c = m.contact[:, 0] > 0.5
+    off = np.flatnonzero(c[:-1] & ~c[1:])
+    return float(np.median([np.linalg.norm(pos[a + 1] - pos[a]) * m.fps for a in off[1:-1]]))
+
+
+def test_lift_rate_speeds_the_ankle_at_toe_off_and_keeps_the_feet() -> None:
+    base, fast = _walk(1.0), _walk(1.0, rate=6.0)
+    assert _lift_off_speed(fast) > 1.3 * _lift_off_speed(base)
+    assert max(s[3] for s in stance_slides(fast)) <= 0.005
+    np.testing.assert_array_equal(fast.contact, base.contact)
+    rng = np.random.default_rng(7)
+    rates = [draw_gait(rng, draw_subject(rng), None).lift_rate for _ in range(200)]
+    assert min(rates) >= 2.5 and max(rates) <= 6.0 and np.std(rates) > 0.5
+    with pytest.raises(ValueError, match="lift_rate"):
+        GaitParams(lift_rate=7.0)

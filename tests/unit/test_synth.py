@@ -413,6 +413,22 @@ def test_strap_rotation_turns_only_the_watches() -> None:
     assert abs(comps[:, :2].std() / np.radians(4.0) - 1) < 0.06
 
 
+def test_pod_rotation_turns_only_the_feet_and_their_heading() -> None:
+    from services.kinematics.features import heading_yaw
+
+    comps, yaw = [], []
+    for s in range(300):
+        ori = _only(foot_misalign_deg=6.0).apply(_still_arrays(3), np.random.default_rng(s))[
+            "imu_ori"]
+        comps.append(rot.quat_to_axis_angle(ori[0])[None])
+        yaw.append(heading_yaw(ori)[0])
+    comps = np.concatenate(comps)
+    assert np.abs(comps[:, :2]).max() < 1e-12
+    assert abs(comps[:, 2:].std() / np.radians(6.0) - 1) < 0.06
+    # the heading frame, the feet's mean forward axis, turns by about 6° / √2
+    assert 0.8 < np.std(yaw) / (np.radians(6.0) / np.sqrt(2.0)) < 1.2
+
+
 def test_skin_motion_follows_the_segment_and_settles() -> None:
     """A step in the segment's acceleration rings the soft tissue at SKIN_HZ and settles to a
     sag proportional to skin_m_per_g; a still sensor has none."""
