@@ -183,7 +183,9 @@ def draw_gait(
     and approach the floor slowly; 0.14 reproduces that, 0 is the template), and the foot's
     pitch rate at toe-off lift_rate 2.5–6 times its mean over the lift roll (the template's
     2.5 has the ankle at 0.8–1.0 m/s when the toes leave the floor at 1.1 m/s walking;
-    gait-lab ankles are at ≈ 1.5 m/s, their heel rising later and faster)."""
+    gait-lab ankles are at ≈ 1.5 m/s, their heel rising later and faster), and the knee's lift
+    of the swing foot peaking at lift_peak 0.15–1/3 of swing (the template's 1/3 has the ankle
+    highest 0.34–0.40 into swing, gait-lab ankles 0.18–0.25)."""
     speed = _draw_speed(rng, pathology)
     ratio = float(np.clip(rng.lognormal(0.0, CADENCE_SD), 0.8, 1.25))
     if pathology is not None and pathology.kind == "shuffling":
@@ -204,6 +206,7 @@ def draw_gait(
         swing_lag=float(rng.uniform(-1.0, 2.0)),
         landing_lead=float(rng.uniform(0.0, 0.15)),
         lift_rate=float(rng.uniform(2.5, 6.0)),
+        lift_peak=float(rng.uniform(0.15, 1.0 / 3.0)),
         pathology=pathology,
     )
 

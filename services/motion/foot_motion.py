@@ -28,8 +28,8 @@ from services.motion.leg_ik import quat_y
 from services.motion.signals import smoothstep
 
 _EPS_T = 1e-4  # s, for one-sided derivatives at contact changes
-_LIFT_PEAK = 1.0 / 3.0  # the lift bump s²(1−s)⁴ peaks a third into swing
-_LIFT_NORM = (1.0 / 9.0) * (2.0 / 3.0) ** 4
+LIFT_PEAK = 1.0 / 3.0  # the template's lift bump s²(1−s)⁴ peaks a third into swing
+LIFT_PEAK_MIN = 0.15  # the earliest lift peak (s²(1−s)^b, b = 2 (1 − p) / p ≤ 11.3)
 _TOE_RETURN = 0.5  # fraction of swing over which the toes leave / reach their contact angle
 _LEAD_NORM = 0.75**6 * 0.25**2  # the peak of s⁶(1−s)² (at s = 0.75)
 LANDING_LEAD_MAX = 0.15  # landing_progress is monotonic below 0.1545
@@ -75,8 +75,9 @@ class StanceTable:
     pitch_off / dur_off / lift_rate: the lift roll (from flat to pitch_off over the last dur_off
     s, pitch rate at lift-off lift_rate · pitch_off / dur_off; None: Q_LIFT);
     knee_off: knee flexion wanted at lift-off (0: none; see `push_off_pitch`);
-    knee_peak, clearance, bow, swing_lag, landing_lead: the swing that ends at this stance
-    (swing_lag: see `swing_progress`; landing_lead: see `landing_progress`)."""
+    knee_peak, clearance, bow, swing_lag, landing_lead, lift_peak: the swing that ends at this
+    stance (swing_lag: see `swing_progress`; landing_lead: see `landing_progress`; lift_peak:
+    the fraction of swing at which the knee lift peaks, see `lift_bump`)."""
 
     t_on: np.ndarray
     t_off: np.ndarray
@@ -94,6 +95,7 @@ class StanceTable:
     swing_lag: np.ndarray | None = None
     landing_lead: np.ndarray | None = None
     lift_rate: np.ndarray | None = None
+    lift_peak: np.ndarray | None = None
 
     def __len__(self) -> int:
         return int(self.t_on.shape[0])
@@ -106,7 +108,7 @@ class FootTrack:
     pos (N, 3) ankle joint; yaw, pitch, toe (N,) rad; contact (N,) bool; swing (N,) index of the
     swing a frame is in (-1 in stance); phase (N,) fraction of that swing. Per swing (J,):
     t0, t1 (lift-off, touch-down), knee_peak (rad), clearance (m), landing_lead (the vertical
-    progress warp, `landing_progress`; None: none)."""
+    progress warp, `landing_progress`; None: none), lift_peak (`lift_bump`; None: LIFT_PEAK)."""
 
     pos: np.ndarray
     yaw: np.ndarray
@@ -120,6 +122,7 @@ class FootTrack:
     knee_peak: np.ndarray
     clearance: np.ndarray
     landing_lead: np.ndarray | None = None
+    lift_peak: np.ndarray | None = None
 
     def vertical_phase(self, j: np.ndarray, s: np.ndarray) -> np.ndarray:
         """The vertical progress of swing j[i] at fraction s[i] (s itself without a lead)."""
@@ -187,9 +190,12 @@ def _hermite(
     return h00 * p0 + h10 * dur * v0 + h01 * p1 + h11 * dur * v1
 
 
-def lift_bump(s: np.ndarray) -> np.ndarray:
-    """Swing lift profile: 0 with zero slope at both ends, 1 at s = 1/3."""
-    return s * s * (1.0 - s) ** 4 / _LIFT_NORM
+def lift_bump(s: np.ndarray, peak: np.ndarray | float = LIFT_PEAK) -> np.ndarray:
+    """Swing lift profile s²(1−s)^b / its peak: 0 with zero slope at both ends, 1 at s = peak
+    (b = 2 (1 − peak) / peak; the template's peak 1/3 gives b = 4)."""
+    p = np.clip(peak, LIFT_PEAK_MIN, 0.5)
+    b = 2.0 * (1.0 - p) / p
+    return s * s * (1.0 - s) ** b / (p * p * (1.0 - p) ** b)
 
 
 def swing_progress(s: np.ndarray, lag: np.ndarray) -> np.ndarray:
@@ -209,7 +215,7 @@ def landing_progress(s: np.ndarray, lead: np.ndarray) -> np.ndarray:
     return s + lead * s**6 * (1.0 - s) ** 2 / _LEAD_NORM
 
 
-def _landing_inverse(v: float, lead: np.ndarray) -> np.ndarray:
+def _landing_inverse(v: np.ndarray, lead: np.ndarray) -> np.ndarray:
     """The fractions s (per lead) at which landing_progress(s, lead) = v (bisection)."""
     lo, hi = np.zeros_like(lead), np.ones_like(lead)
     for _ in range(40):
@@ -288,6 +294,7 @@ def base_track(geo: FootGeometry, tab: StanceTable, t: np.ndarray, side_sign: fl
         knee_peak=tab.knee_peak[1:].copy(),
         clearance=tab.clearance[1:].copy(),
         landing_lead=lead,
+        lift_peak=None if tab.lift_peak is None else tab.lift_peak[1:].copy(),
     )
 
 
@@ -315,7 +322,8 @@ def add_lift(track: FootTrack, geo: FootGeometry, lift: np.ndarray) -> None:
         return
     j, s = track.swing[m], track.phase[m]
     v = track.vertical_phase(j, s)
-    z = track.pos[m, 2] + lift[j] * lift_bump(v)
+    peak = LIFT_PEAK if track.lift_peak is None else track.lift_peak[j]
+    z = track.pos[m, 2] + lift[j] * lift_bump(v, peak)
     low = sole_heights(geo, z, track.pitch[m], track.toe[m]).min(axis=-1)
     bump = clearance_bump(v)
     ok = bump > 1e-3
@@ -327,8 +335,9 @@ def add_lift(track: FootTrack, geo: FootGeometry, lift: np.ndarray) -> None:
 def lift_probe(track: FootTrack, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Times (J,) at which each swing's lift bump peaks, and the base ankle position there (J, 3)
     (interpolated between the frames at times t)."""
-    s_pk = (np.full(track.t0.shape, _LIFT_PEAK) if track.landing_lead is None
-            else _landing_inverse(_LIFT_PEAK, track.landing_lead))
+    peak = (np.full(track.t0.shape, LIFT_PEAK) if track.lift_peak is None
+            else np.clip(track.lift_peak, LIFT_PEAK_MIN, 0.5))
+    s_pk = peak if track.landing_lead is None else _landing_inverse(peak, track.landing_lead)
     t_pk = track.t0 + s_pk * (track.t1 - track.t0)
     pos = np.stack([np.interp(t_pk, t, track.pos[:, d]) for d in range(3)], axis=-1)
     return t_pk, pos

@@ -10,7 +10,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from services.body.skeleton import Skeleton
-from services.motion.foot_motion import Q_LIFT, FootGeometry, foot_geometry
+from services.motion.foot_motion import LIFT_PEAK, Q_LIFT, FootGeometry, foot_geometry
 from services.motion.gait_params import Subject
 from services.motion.leg_ik import LegGeometry, leg_geometry
 
@@ -46,6 +46,7 @@ class _Stance:
     swing_lag: float = 0.0
     landing_lead: float = 0.0
     lift_rate: float = Q_LIFT
+    lift_peak: float = LIFT_PEAK
 
 
 @dataclass
@@ -228,6 +229,7 @@ class PlannerState:
         bow: float = 0.0,
         swing_lag: float = 0.0,
         landing_lead: float = 0.0,
+        lift_peak: float = LIFT_PEAK,
     ) -> None:
         prev = self._foot(side)
         if t <= prev.t_off:
@@ -245,6 +247,7 @@ class PlannerState:
                 bow=bow,
                 swing_lag=swing_lag,
                 landing_lead=landing_lead,
+                lift_peak=lift_peak,
             )
         )
 

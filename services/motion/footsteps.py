@@ -31,7 +31,7 @@ from services.motion.activities import (
     TurnInPlace,
     Walk,
 )
-from services.motion.foot_motion import StanceTable
+from services.motion.foot_motion import LIFT_PEAK, StanceTable
 from services.motion.footstep_state import (
     CHANNELS,
     MAX_TURN_PER_STEP,
@@ -186,7 +186,7 @@ class Planner(PlannerState):
                 knee,
                 g.clearance * (1.2 if backward else 1.0),
                 g.bow[side],
-                *((0.0, 0.0) if backward or closing else (g.swing_lag, g.landing_lead)),
+                *_swing_shape(g, backward or closing),
             )
             strikes.append(t_land)
             amp = 0.0 if closing else (0.5 if i == 1 else 1.0)
@@ -317,6 +317,7 @@ class Planner(PlannerState):
                     "swing_lag",
                     "landing_lead",
                     "lift_rate",
+                    "lift_peak",
                 )
             }
             tables.append(StanceTable(**col))
@@ -335,6 +336,12 @@ class Planner(PlannerState):
             list(self.labels),
             list(self.segments),
         )
+
+
+def _swing_shape(g: GaitCycle, plain: bool) -> tuple[float, float, float]:
+    """swing_lag, landing_lead, lift_peak of a step's swing (the template's when plain: the
+    backward and closing steps)."""
+    return (0.0, 0.0, LIFT_PEAK) if plain else (g.swing_lag, g.landing_lead, g.lift_peak)
 
 
 def _rockers(g: GaitCycle, side: int, stance: float, first: bool, closing: bool,

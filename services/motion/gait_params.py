@@ -83,7 +83,8 @@ class GaitParams:
     template's; up to 0.15: a faster descent and a sharp stop before a slow last approach);
     lift_rate the foot's pitch rate at toe-off in units of its mean over the lift roll (2.5:
     the template's; up to 6: the heel rises late and fast, the ankle swinging forward before
-    the toes leave the floor).
+    the toes leave the floor); lift_peak the fraction of swing at which the knee's lift of the
+    foot peaks (1/3: the template's; down to 0.15: the foot highest just after toe-off).
     """
 
     speed: float = 1.3
@@ -102,6 +103,7 @@ class GaitParams:
     swing_lag: float = 0.0
     landing_lead: float = 0.0
     lift_rate: float = 2.5
+    lift_peak: float = 1.0 / 3.0
     pathology: Pathology | None = None
 
     def __post_init__(self) -> None:
@@ -134,6 +136,8 @@ class GaitParams:
             raise ValueError(f"GaitParams.landing_lead={self.landing_lead} outside 0–0.15")
         if not 2.5 <= self.lift_rate <= 6.0:
             raise ValueError(f"GaitParams.lift_rate={self.lift_rate} outside 2.5–6")
+        if not 0.15 <= self.lift_peak <= 0.5:
+            raise ValueError(f"GaitParams.lift_peak={self.lift_peak} outside 0.15–0.5")
         if self.stance_fraction is not None and not 0.52 <= self.stance_fraction <= 0.8:
             raise ValueError(f"GaitParams.stance_fraction={self.stance_fraction} outside 0.52–0.80")
 
@@ -169,6 +173,7 @@ class GaitCycle:
     swing_lag: float  # the swing's horizontal progress warp (foot_motion.swing_progress)
     landing_lead: float  # the swing's vertical progress warp (foot_motion.landing_progress)
     lift_rate: float  # the toe-off pitch rate (foot_motion._lift_profile)
+    lift_peak: float  # when in swing the knee's lift peaks (foot_motion.lift_bump)
     pelvis_rotation: float  # transverse rotation amplitude
     pelvis_list: tuple[float, float]  # swing-side drop during single support on this side
     hip_hike: tuple[float, float]  # swing-side raise while this side swings (stiff knee)
@@ -269,6 +274,7 @@ def resolve_gait(p: GaitParams, subject: Subject) -> GaitCycle:
         swing_lag=p.swing_lag,
         landing_lead=p.landing_lead,
         lift_rate=p.lift_rate,
+        lift_peak=p.lift_peak,
         pelvis_rotation=_deg(1.5 + 2.7 * v),
         pelvis_list=(per["list"][0], per["list"][1]),
         hip_hike=(per["hike"][0], per["hike"][1]),

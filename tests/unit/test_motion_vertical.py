@@ -1,12 +1,14 @@
 """A walk's vertical_scale (the pelvis excursion shrinks), swing_lag (the swing foot's
-velocity peak moves), landing_lead (the swing foot comes down earlier) and lift_rate (the heel
-rises later and faster): the stance feet stay planted."""
+velocity peak moves), landing_lead (the swing foot comes down earlier), lift_rate (the heel
+rises later and faster) and lift_peak (the foot is highest earlier in swing): the stance feet
+stay planted."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
+from services.body.skeleton import JOINT_INDEX
 from services.motion.activities import Stand, Walk, draw_gait, draw_subject
 from services.motion.foot_motion import LANDING_LEAD_MAX, landing_progress
 from services.motion.gait_params import GaitParams, Subject
@@ -17,9 +19,10 @@ from services.signals import second_difference
 SUBJECT = Subject(1.72, 70.0)
 
 
-def _walk(scale: float, lag: float = 0.0, lead: float = 0.0, rate: float = 2.5):
+def _walk(scale: float, lag: float = 0.0, lead: float = 0.0, rate: float = 2.5,
+          peak: float = 1.0 / 3.0):
     gait = GaitParams(speed=1.1, cadence=108.0, vertical_scale=scale, swing_lag=lag,
-                      landing_lead=lead, lift_rate=rate)
+                      landing_lead=lead, lift_rate=rate, lift_peak=peak)
     return generate([Stand(0.6), Walk(14, gait), Stand(0.6)], SUBJECT, 60.0)
 
 
@@ -130,3 +133,29 @@ def test_lift_rate_speeds_the_ankle_at_toe_off_and_keeps_the_feet() -> None:
     assert min(rates) >= 2.5 and max(rates) <= 6.0 and np.std(rates) > 0.5
     with pytest.raises(ValueError, match="lift_rate"):
         GaitParams(lift_rate=7.0)
+
+
+def _height_peak_phase(m) -> float:
+    """Median fraction of the left swings at which the ankle is highest."""
+    z = m.global_pose()[0][:, 7, 2]
+    c = m.contact[:, 0] > 0.5
+    off = np.flatnonzero(c[:-1] & ~c[1:]) + 1
+    on = np.flatnonzero(~c[:-1] & c[1:]) + 1
+    return float(np.median([(np.argmax(z[a:on[on > a][0]]) + 0.5) / (on[on > a][0] - a)
+                            for a in off[1:-1]]))
+
+
+def test_lift_peak_raises_the_foot_earlier_and_keeps_the_knee_and_feet() -> None:
+    base, early = _walk(1.0), _walk(1.0, peak=0.15, lead=0.1)
+    assert _height_peak_phase(early) < _height_peak_phase(base) - 0.08
+    knee = JOINT_INDEX["left_knee"]
+    flex = [np.degrees(2 * np.arccos(np.clip(np.abs(m.local_quat[:, knee, 0]), 0, 1))).max()
+            for m in (base, early)]
+    assert abs(flex[1] - flex[0]) < 5.0  # the lift still bends the knee to its swing peak
+    assert max(s[3] for s in stance_slides(early)) <= 0.005
+    np.testing.assert_array_equal(early.contact, base.contact)
+    rng = np.random.default_rng(9)
+    peaks = [draw_gait(rng, draw_subject(rng), None).lift_peak for _ in range(200)]
+    assert min(peaks) >= 0.15 and max(peaks) <= 1.0 / 3.0 and np.std(peaks) > 0.03
+    with pytest.raises(ValueError, match="lift_peak"):
+        GaitParams(lift_peak=0.1)
