@@ -176,7 +176,16 @@ def draw_gait(
     excursion, 4.5–7.5 cm at 1.1 m/s, is above the normative 2.7–4.8 cm over 0.7–1.6 m/s of
     Orendurff et al. 2004; people differ, so the scale is drawn rather than fixed), and the
     swing's velocity peak moved by swing_lag −1–2 (the template's cubic swing decelerates from
-    mid-swing on; gait-lab ankles keep accelerating later and stop more sharply)."""
+    mid-swing on; gait-lab ankles keep accelerating later and stop more sharply), and the
+    foot's descent in late swing brought forward by landing_lead 0–0.15 (the template's
+    ankle comes down slowly over the whole last third of swing, ≈ 4 m/s² of deceleration;
+    gait-lab ankles descend at 0.5–0.9 m/s, stop 8–15 m/s² hard about 0.1 s before contact
+    and approach the floor slowly; 0.14 reproduces that, 0 is the template), and the foot's
+    pitch rate at toe-off lift_rate 2.5–6 times its mean over the lift roll (the template's
+    2.5 has the ankle at 0.8–1.0 m/s when the toes leave the floor at 1.1 m/s walking;
+    gait-lab ankles are at ≈ 1.5 m/s, their heel rising later and faster), and the knee's lift
+    of the swing foot peaking at lift_peak 0.15–1/3 of swing (the template's 1/3 has the ankle
+    highest 0.34–0.40 into swing, gait-lab ankles 0.18–0.25)."""
     speed = _draw_speed(rng, pathology)
     ratio = float(np.clip(rng.lognormal(0.0, CADENCE_SD), 0.8, 1.25))
     if pathology is not None and pathology.kind == "shuffling":
@@ -195,6 +204,9 @@ def draw_gait(
         knee_flexion_scale=float(rng.uniform(0.95, 1.2)),
         vertical_scale=float(rng.uniform(0.45, 1.0)),
         swing_lag=float(rng.uniform(-1.0, 2.0)),
+        landing_lead=float(rng.uniform(0.0, 0.15)),
+        lift_rate=float(rng.uniform(2.5, 6.0)),
+        lift_peak=float(rng.uniform(0.15, 1.0 / 3.0)),
         pathology=pathology,
     )
 

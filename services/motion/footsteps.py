@@ -31,7 +31,7 @@ from services.motion.activities import (
     TurnInPlace,
     Walk,
 )
-from services.motion.foot_motion import StanceTable
+from services.motion.foot_motion import LIFT_PEAK, StanceTable
 from services.motion.footstep_state import (
     CHANNELS,
     MAX_TURN_PER_STEP,
@@ -156,7 +156,7 @@ class Planner(PlannerState):
             pitch_off, dur_off, pitch_on, dur_on = _rockers(g, side, stance_nom, i == 1, closing,
                                                             backward)
             knee_off = 0.0 if backward else g.knee_toe_off[side] * (0.7 if i == 1 else 1.0)
-            lift_from = self._lift(side, t_lift, pitch_off, dur_off, knee_off)
+            lift_from = self._lift(side, t_lift, pitch_off, dur_off, knee_off, g.lift_rate)
             knee = g.knee_peak[side] * (0.8 if backward or closing else 1.0)
             self._single_support_key(
                 0.5 * (t_lift + t_land) - SUPPORT_LEAD * g.step_time,
@@ -186,7 +186,7 @@ class Planner(PlannerState):
                 knee,
                 g.clearance * (1.2 if backward else 1.0),
                 g.bow[side],
-                0.0 if backward or closing else g.swing_lag,
+                *_swing_shape(g, backward or closing),
             )
             strikes.append(t_land)
             amp = 0.0 if closing else (0.5 if i == 1 else 1.0)
@@ -315,6 +315,9 @@ class Planner(PlannerState):
                     "clearance",
                     "bow",
                     "swing_lag",
+                    "landing_lead",
+                    "lift_rate",
+                    "lift_peak",
                 )
             }
             tables.append(StanceTable(**col))
@@ -333,6 +336,12 @@ class Planner(PlannerState):
             list(self.labels),
             list(self.segments),
         )
+
+
+def _swing_shape(g: GaitCycle, plain: bool) -> tuple[float, float, float]:
+    """swing_lag, landing_lead, lift_peak of a step's swing (the template's when plain: the
+    backward and closing steps)."""
+    return (0.0, 0.0, LIFT_PEAK) if plain else (g.swing_lag, g.landing_lead, g.lift_peak)
 
 
 def _rockers(g: GaitCycle, side: int, stance: float, first: bool, closing: bool,
