@@ -1,6 +1,7 @@
-"""gaitmap's example data as a session: its real foot IMUs (instep, 204.8 Hz) calibrated on the
-first still period, their orientation by VQF (as raw device recordings: devices.calibrate),
-and zero-velocity-updated foot paths; insoles modelled from the foot gyro events
+"""gaitmap's example data as a session: its real foot IMUs (instep, 204.8 Hz) calibrated as
+raw device recordings are (devices.calibrate: VQF orientation, tilt from the first still
+standing, heading from the stride directions of the first walking stretch), and
+zero-velocity-updated foot paths; insoles modelled from the foot gyro events
 (`gyro_events`) with body weight shared by a linear transfer in double support; SYNTHETIC
 wrists from the upper-body model on a pelvis between the foot paths; truth from its foot
 markers (100 Hz) and hand-labelled events. The example data carries no subject: height and
@@ -20,22 +21,31 @@ from services.analysis.events import SIDES, SideEvents, contact_from_events
 from services.body import rotations as rot
 from services.body.skeleton import NUM_JOINTS, Skeleton
 from services.lab.contact import STILL_S
-from services.lab.geometry import ELBOW, EX, EZ, WRIST
+from services.lab.geometry import ELBOW, EZ, WRIST
 from services.lab.recording import IC, TO, LabImportError
 from services.lab.segments import TRUNK_LEAN_RAD
 from services.lab.session import FPS, _Frames
 from services.motion.upper_body import upper_body
+from services.sensors.devices import align as al
+from services.sensors.devices.calibrate import (
+    foot_heading,
+    mean_quat,
+    segment_orientation,
+    still_and_walk,
+    vqf_orientation,
+)
+from services.sensors.devices.raw import DeviceImportError
 from services.sensors.format import Session, SessionMeta, Subject
-from services.sensors.odometry import positions, zupt_velocity
+from services.sensors.odometry import foot_odometry, positions, zupt_velocity
 from services.sensors.synth import insole_cop
 from services.signals import GRAVITY, contact_runs, lowpass, second_difference
 
 GAITMAP_IMU_RATE = 204.8
 GAITMAP_MOCAP_RATE = 100.0
 GAITMAP_SUBJECT = (1.75, 75.0)  # the example data carries no subject; documented defaults
+STILL_MIN_S = 0.5  # the recording stands about 0.9 s before walking (the raw path asks 1 s)
 STILL_GYRO_DPS = 20.0  # a foot whose gyro reads below this (deg/s) for STILL_S is standing
 SWING_PEAK_DPS = 150.0  # swing: the toes-up rotation about the foot's y axis exceeds this
-IMU_LOWPASS_HZ = 8.0
 FOOT_ARM_GAIN = 0.45  # rad of shoulder flexion per metre the opposite foot is ahead
 
 
@@ -76,45 +86,71 @@ def gyro_events(gyro_dps: np.ndarray, rate: float) -> SideEvents:
     return SideEvents(np.asarray(ic), np.asarray(to))
 
 
-def _strapdown(acc: np.ndarray, gyro_dps: np.ndarray, rate: float, q0: np.ndarray,
-               first: tuple[int, int], still: np.ndarray
-               ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Orientation (T, 4) of the sensor in the world (VQF, the raw-device path's filter,
-    turned so that the first still period `first` reads q0), free acceleration (T, 3) and a
-    zero-velocity-updated position (T, 3) with the velocity drift of each movement removed
-    linearly (services.sensors.odometry.zupt_velocity)."""
-    from services.sensors.devices.calibrate import vqf_orientation
-
-    q = vqf_orientation(np.radians(gyro_dps), acc, 1.0 / rate)
-    w = q[first[0]:first[1] + 1]
-    w = w * np.where(w @ w[0] < 0, -1.0, 1.0)[:, None]
-    q_still = rot.quat_normalize(w.mean(0))
-    q = rot.quat_normalize(rot.quat_mul(np.broadcast_to(
-        rot.quat_mul(q0, rot.quat_conj(q_still)), q.shape), q))
+def _foot_tracks(acc: np.ndarray, gyr: np.ndarray, r: float, fr: _Frames
+                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """One foot IMU in its VQF earth frame (the raw-device path's filter,
+    devices.calibrate.vqf_orientation): orientation and band-limited free acceleration on the
+    60 Hz grid (as devices.calibrate), and the zero-velocity-updated path at the IMU rate r
+    (gyro stills, `_stills`; services.sensors.odometry.zupt_velocity)."""
+    q = vqf_orientation(np.radians(gyr), acc, 1.0 / r)
     free = rot.quat_apply(q, acc) - GRAVITY * EZ
-    vel, _ = zupt_velocity(free, still, rate)
-    return q, free, positions(vel, rate)
+    vel, _ = zupt_velocity(free, _stills(gyr, r), r)
+    t = np.arange(len(acc)) / r
+    return rot.quat_normalize(fr.slerp(q)), al.band(t, free, fr.times), positions(vel, r)
 
 
-def _calibrated_foot(acc: np.ndarray, gyr: np.ndarray, r: float, toe: np.ndarray,
-                     heel: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """One foot IMU calibrated on its first still period: the segment orientation, the free
-    acceleration and the zero-velocity-updated path (at the IMU rate r). The tilt comes from
-    gravity, the heading from the foot markers (heel → toe) over the same still period."""
-    still = _stills(gyr, r)
-    first = contact_runs(still)[0]
-    a0 = acc[first[0]:first[1] + 1].mean(axis=0)
-    tilt = rot.quat_between(a0, EZ)
-    k = slice(int(first[0] * GAITMAP_MOCAP_RATE / r), int(first[1] * GAITMAP_MOCAP_RATE / r)
-              + 1)
-    fwd = np.nanmean(toe[k] - heel[k], axis=0)
-    heading = math.atan2(fwd[1], fwd[0])
-    q_h = rot.quat_about_z(np.array(heading))
-    # the sensor's forward axis seen in the world after the tilt fix, turned onto `heading`
-    x_w = rot.quat_apply(tilt, EX)
-    q0 = rot.quat_mul(rot.quat_about_z(np.array(heading - math.atan2(x_w[1], x_w[0]))), tilt)
-    q, fa, pos = _strapdown(acc, gyr, r, q0, first, still)
-    return rot.quat_mul(rot.quat_mul(q, rot.quat_conj(q0)), q_h), fa, pos
+def _calibrated_feet(source: str, acc: np.ndarray, gyr: np.ndarray, r: float, fr: _Frames,
+                     contact: np.ndarray) -> tuple[list[np.ndarray], list[np.ndarray],
+                                                   list[np.ndarray], dict[str, Any], slice]:
+    """Both foot IMUs calibrated as a raw recording's (devices.calibrate): the first still
+    standing and the walking stretch after it (`still_and_walk`), each foot's heading α from
+    the directions of its strides there (`foot_heading`: foot odometry between the contacts),
+    the segment orientation Rz(−α)·D(t)·Rz(α)·STANDING (`segment_orientation`); the free
+    acceleration and the ZUPT path turned by Rz(−α) (the walking direction is +x). Returns
+    the segment orientations, free accelerations (60 Hz), paths (IMU rate), the calibration
+    quality by foot and the walking stretch (60 Hz frames)."""
+    tracks = [_foot_tracks(acc[:, s], gyr[:, s], r, fr) for s in range(2)]
+    feet = [f"{side}_foot" for side in SIDES]
+    acc60 = {f: fr.linear(acc[:, s]) for s, f in enumerate(feet)}
+    try:
+        (sa, se), walk = still_and_walk(
+            source, acc60, {f: fr.linear(np.radians(gyr[:, s])) for s, f in enumerate(feet)},
+            STILL_MIN_S)
+    except DeviceImportError as e:
+        raise LabImportError(str(e)) from None
+    seg_q, free, paths, quality = [], [], [], {}
+    for s, foot in enumerate(feet):
+        q, fa, pos = tracks[s]
+        odo = foot_odometry(fa, q, contact[:, s], FPS)
+        try:
+            alpha, spread, n = foot_heading(odo, walk)
+        except DeviceImportError as e:
+            raise LabImportError(f"{source}: {foot}: cannot find its heading ({e})") from None
+        q_stand = mean_quat(q[sa:se])
+        down = -acc60[foot][sa:se].mean(0)
+        g_filter = rot.quat_apply(rot.quat_conj(q_stand), -EZ)
+        tilt = math.degrees(math.acos(np.clip(down @ g_filter / np.linalg.norm(down), -1, 1)))
+        turn = rot.quat_about_z(np.array(-alpha))
+        seg_q.append(segment_orientation(q, q_stand, alpha, foot))
+        free.append(rot.quat_apply(turn, fa))
+        paths.append(rot.quat_apply(turn, pos))
+        quality[foot] = {"gravity_axis_deg": round(tilt, 3),
+                         "heading_spread_deg": round(spread, 3),
+                         "heading_deg": round(math.degrees(alpha), 2), "heading_strides": n}
+    return seg_q, free, paths, quality, walk
+
+
+def _lab_to_walking(foot_mk: np.ndarray, walk: slice) -> np.ndarray:
+    """The foot markers' centres (T, 2, 3, lab frame) turned into the calibration's frame
+    (the walking direction +x): the lab's axes are all the calibration cannot know, so their
+    angle to the walking direction is the markers' (both feet's mean displacement over the
+    walking stretch)."""
+    mid = np.nanmean(foot_mk, axis=1)
+    ok = np.flatnonzero(np.isfinite(mid[walk]).all(-1)) + walk.start
+    if len(ok) < 2:
+        raise LabImportError("no foot markers over the first walking stretch")
+    d = mid[ok[-1], :2] - mid[ok[0], :2]
+    return rot.quat_apply(rot.quat_about_z(np.array(-math.atan2(d[1], d[0]))), foot_mk)
 
 
 def _labelled_strides(events: np.ndarray, r: float
@@ -134,11 +170,13 @@ def _labelled_strides(events: np.ndarray, r: float
     return labelled, strides, ev_truth
 
 
-def _devices() -> dict[str, dict[str, Any]]:
-    """The session's devices: the real foot IMUs, the synthetic wrists and insoles."""
+def _devices(quality: dict[str, dict[str, Any]]) -> dict[str, dict[str, Any]]:
+    """The session's devices: the real foot IMUs with their calibration quality, the
+    synthetic wrists and insoles."""
     devices: dict[str, dict[str, Any]] = {
-        f"{side}_foot": {"model": "gaitmap real foot IMU (instep, 204.8 Hz), calibrated on "
-                                  "the first still period", "synthetic": False}
+        f"{side}_foot": {"model": "gaitmap real foot IMU (instep, 204.8 Hz), calibrated as a "
+                                  "raw recording's (still standing, stride direction)",
+                         "synthetic": False, "calibration": quality[f"{side}_foot"]}
         for side in SIDES}
     for side in SIDES:
         devices[f"{side}_wrist"] = {"model": "SYNTHETIC wrist IMU: no arm data; upper-body "
@@ -181,10 +219,13 @@ def read_gaitmap(folder: str | Path, height_m: float | None = None,
     """A session from gaitmap's example data: its real foot IMUs, calibrated, with insoles
     and wrists modelled from them; truth from its foot markers and hand-labelled events.
 
-    Calibration (DESIGN §6): the first still period gives the tilt (gravity) and, from the
-    foot markers, the heading; standing is the rest pose, so the foot segment there is its
-    heading alone. Orientation: VQF (devices.calibrate.vqf_orientation); free
-    acceleration: rotated to the world, gravity removed. Insoles: contact between the gyro
+    Calibration: the raw-device path's (devices.calibrate, `_calibrated_feet`): VQF
+    orientation, the first still standing gives the tilt, each foot's stride directions over
+    the first walking stretch its heading (foot odometry between the insole contacts), the
+    walking direction is +x; free acceleration rotated to that frame, gravity removed. The
+    markers are truth only; their one use in the calibration's frame is the lab's axes
+    (`_lab_to_walking`: truth_foot_pos turned so that the walking stretch runs along +x).
+    Insoles: contact between the gyro
     events (`gyro_events`), body weight shared by a linear transfer in double support, CoP
     rolling heel→toe. Wrists: SYNTHETIC, the upper-body model on a pelvis midway between the
     zero-velocity-updated foot paths. truth_foot_pos (T, 2, 3) marker foot centres (heel, toe,
@@ -211,22 +252,14 @@ def read_gaitmap(folder: str | Path, height_m: float | None = None,
     times = np.arange(T) / r
     t_mc = np.arange(mocap.shape[0]) / GAITMAP_MOCAP_RATE
     skel = Skeleton(height)
-    seg_q, free, zupt, ev = [], [], [], {}
-    for s, (side, pre) in enumerate(zip(SIDES, ("L", "R"), strict=True)):
-        q, fa, pos = _calibrated_foot(acc[:, s], gyr[:, s], r, markers[f"{pre}_TOE"],
-                                      markers[f"{pre}_FCC"])
-        seg_q.append(q)
-        free.append(fa)
-        zupt.append(pos)
-        ev[side] = gyro_events(gyr[:, s], r)
+    ev = {side: gyro_events(gyr[:, s], r) for s, side in enumerate(SIDES)}
     contact = contact_from_events(ev, times) > 0.5
     # 60 Hz grid
     n = int(math.floor((T - 1) / r * FPS + 1e-6)) + 1
     fr = _Frames(times=np.arange(n) / FPS, src=np.arange(n) / FPS * r)
-    feet_q = [rot.quat_normalize(fr.slerp(q)) for q in seg_q]
-    feet_acc = [fr.linear(lowpass(a, r, IMU_LOWPASS_HZ)) for a in free]
-    feet_pos = [fr.linear(p) for p in zupt]
     c60 = fr.nearest(contact)
+    feet_q, feet_acc, zupt, quality, walk = _calibrated_feet(str(folder), acc, gyr, r, fr, c60)
+    feet_pos = [fr.linear(p) for p in zupt]
     imu_ori, imu_acc = _with_wrists(skel, feet_pos, feet_q, feet_acc, n)
     grf = _transfer_grf(c60, mass)
     cop = insole_cop(skel, c60, FPS)
@@ -235,9 +268,10 @@ def read_gaitmap(folder: str | Path, height_m: float | None = None,
                         for p in ("L", "R")], 1)
     foot60 = np.stack([np.stack([np.interp(fr.times, t_mc, foot_mk[:, s, k]) for k in range(3)],
                                 -1) for s in range(2)], 1)
+    foot60 = _lab_to_walking(foot60, walk)
     labelled, strides, ev_truth = _labelled_strides(events, r)
     meta = SessionMeta(subject=Subject(height_m=height, mass_kg=mass), sample_rate_hz=FPS,
-                       devices=_devices(),
+                       devices=_devices(quality),
                        notes="gaitmap example data: real foot IMUs; subject height/mass "
                              f"{'given' if height_m else 'assumed'} {height} m / {mass} kg")
     truth = {

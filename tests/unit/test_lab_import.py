@@ -382,3 +382,42 @@ def test_a_session_started_later_keeps_its_truth_in_step(synthetic):
     np.testing.assert_array_equal(ev[:, 1:], kept[:, 1:])
     with pytest.raises(ValueError, match="cannot start"):
         trim_start(s, s.num_frames)
+
+
+def _stride_directions(s, path: np.ndarray) -> list[np.ndarray]:
+    """Per foot: each labelled stride's direction in `path` (T, 2, 3) less its direction in
+    the foot markers, degrees."""
+    mk, out = s.truth["truth_foot_pos"], [[], []]
+    for t0, t1, side in s.truth["truth_strides"]:
+        a, b, k = int(round(t0 * 60)), int(round(t1 * 60)), int(side)
+        p, q = path[b, k, :2] - path[a, k, :2], mk[b, k, :2] - mk[a, k, :2]
+        out[k].append(np.degrees(np.angle(complex(*p) / complex(*q))))
+    return [np.array(d) for d in out]
+
+
+@needs_real
+def test_gaitmap_heading_from_strides_not_the_sensor_mount(tmp_path):
+    """The foot IMUs' heading comes from their strides (the raw-device calibration), so a
+    sensor mounted turned about the vertical (here ±25° on the instep) gives the same foot
+    paths and segment headings; a heading from the heel→toe markers assumes the sensor's x
+    axis along the foot and would turn the IMU paths off the markers by the mount angle."""
+    src = REAL / "gaitmap"
+    for name in ("mocap_sample.csv", "stride_events_sample.csv"):
+        (tmp_path / name).write_text((src / name).read_text())
+    lines = (src / "imu_sample.csv").read_text().splitlines()
+    data = np.genfromtxt(src / "imu_sample.csv", delimiter=",", skip_header=2)
+    for side, turn in ((0, 25.0), (1, -25.0)):  # left, right sensor columns
+        q = rot.quat_about_z(np.array(np.radians(turn)))
+        for first in (1, 7):  # acc x, gyr x of the left sensor; y, z every second column
+            cols = [first + side, first + side + 2, first + side + 4]
+            data[:, cols] = rot.quat_apply(q, data[:, cols])
+    body = "\n".join(",".join(f"{v:.10g}" for v in row) for row in data)
+    (tmp_path / "imu_sample.csv").write_text("\n".join(lines[:2]) + "\n" + body + "\n")
+    plain, turned = lab.read_gaitmap(src), lab.read_gaitmap(tmp_path)
+    for s in (plain, turned):  # the first straight walk (later the gyro's heading drifts)
+        for d in _stride_directions(s, s.truth["truth_imu_foot_pos"]):
+            assert len(d) > 20 and abs(np.median(d[:6])) < 2.0
+    for k in (2, 3):  # the foot segments' headings agree
+        dh = np.angle(np.exp(1j * (rot.heading_angle(turned.imu_ori[:, k])
+                                   - rot.heading_angle(plain.imu_ori[:, k]))))
+        assert np.degrees(np.median(np.abs(dh))) < 2.0

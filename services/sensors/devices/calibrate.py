@@ -120,14 +120,14 @@ def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
     return list(zip(np.flatnonzero(d == 1), np.flatnonzero(d == -1), strict=True))
 
 
-def _mean_quat(q: np.ndarray) -> np.ndarray:
+def mean_quat(q: np.ndarray) -> np.ndarray:
     q = q * np.where(q @ q[0] < 0, -1.0, 1.0)[:, None]
     return rot.quat_normalize(q.mean(0))
 
 
-def _foot_heading(odo: FootOdometry, walk: slice) -> tuple[float, float, int]:
+def foot_heading(odo: FootOdometry, walk: slice) -> tuple[float, float, int]:
     """(α, spread deg, strides) of a foot IMU: the directions of its reliable strides in the
-    walking stretch, in its earth frame."""
+    walking stretch, in its earth frame (also the gaitmap recording's feet, lab.gaitmap)."""
     d = np.array([s.displacement for s in odo.reliable_strides if walk.start <= s.start
                   and s.end < walk.stop and s.length_m > MIN_STRIDE_M]).reshape(-1, 2)
     if len(d) < 2:
@@ -135,6 +135,17 @@ def _foot_heading(odo: FootOdometry, walk: slice) -> tuple[float, float, int]:
     z = np.average(np.exp(1j * np.arctan2(d[:, 1], d[:, 0])), weights=np.hypot(*d.T))
     spread = math.degrees(math.sqrt(max(-2.0 * math.log(max(abs(z), 1e-12)), 0.0)))
     return float(np.angle(z)), spread, len(d)
+
+
+def segment_orientation(q: np.ndarray, q_stand: np.ndarray, alpha: float, loc: str
+                        ) -> np.ndarray:
+    """Segment orientation (T, 4) of the IMU at `loc` from its orientation q (T, 4) in its
+    earth frame, its standing orientation q_stand and the heading α of the walking direction
+    in that frame: Rz(−α)·q·q_stand⁻¹·Rz(α)·STANDING[loc] (the walking direction is +x)."""
+    h = rot.quat_about_z(np.array(alpha))
+    d = rot.quat_mul(q, rot.quat_conj(q_stand))
+    seg = rot.quat_mul(rot.quat_mul(rot.quat_conj(h), d), h)
+    return rot.quat_normalize(rot.quat_mul(seg, np.broadcast_to(STANDING[loc], seg.shape)))
 
 
 def _wrist_heading(q: np.ndarray, gyro: np.ndarray, down: np.ndarray, walk: slice
@@ -193,7 +204,7 @@ def _track(raw: RawRecording, rec: _Rec, q_dev: dict[str, np.ndarray], walk: sli
         try:
             if k >= 2:
                 odo = foot_odometry(free, q, contact[:, k - 2], al.FPS)
-                alpha, spread, _ = _foot_heading(odo, walk)
+                alpha, spread, _ = foot_heading(odo, walk)
                 out[loc] = _Imu(q, free, alpha, spread, odo)
             else:
                 alpha, spread = _wrist_heading(q, rec.gyro[loc], rec.down[loc], walk)
@@ -243,32 +254,37 @@ def _resample(raw: RawRecording) -> _Rec:
                 {loc: al.linear(ref_t[loc], s.gyro, t) for loc, s in imus.items()})
 
 
-def _still_and_walk(raw: RawRecording, rec: _Rec) -> tuple[tuple[int, int], slice]:
-    """The first still standing (frames) and the walking stretch after it."""
-    rest = np.ones(len(rec.t), bool)
-    for loc in IMU_LOCATIONS:
-        rest &= (np.linalg.norm(rec.gyro[loc], axis=1) < STILL_GYRO) & (
-            np.abs(np.linalg.norm(rec.acc[loc], axis=1) - GRAVITY) < STILL_ACC)
-    still = next(((a, e) for a, e in _runs(rest) if (e - a) / al.FPS >= STILL_MIN_S), None)
+def still_and_walk(source: str, acc: dict[str, np.ndarray], gyro: dict[str, np.ndarray],
+                   min_still_s: float = STILL_MIN_S) -> tuple[tuple[int, int], slice]:
+    """The first still standing of at least min_still_s (frames) and the walking stretch
+    after it, from every IMU's accelerometer (m/s²) and gyroscope (rad/s) on the 60 Hz grid
+    by location (the feet: `*_foot`; also the gaitmap recording's feet, lab.gaitmap)."""
+    n = len(next(iter(gyro.values())))
+    rest = np.ones(n, bool)
+    for loc in gyro:
+        rest &= (np.linalg.norm(gyro[loc], axis=1) < STILL_GYRO) & (
+            np.abs(np.linalg.norm(acc[loc], axis=1) - GRAVITY) < STILL_ACC)
+    still = next(((a, e) for a, e in _runs(rest) if (e - a) / al.FPS >= min_still_s), None)
     if still is None:
-        raise DeviceImportError(f"{raw.source}: no still standing period of {STILL_MIN_S:g} s "
+        raise DeviceImportError(f"{source}: no still standing period of {min_still_s:g} s "
                                 "with every device at rest; stand still for a few seconds "
                                 "before walking")
     sa, se = still
-    feet = np.maximum(*(np.linalg.norm(rec.gyro[k], axis=1) for k in IMU_LOCATIONS[2:]))
+    feet = np.maximum.reduce([np.linalg.norm(gyro[k], axis=1) for k in gyro
+                              if k.endswith("_foot")])
     moving = np.flatnonzero(feet[se:] > SWING_GYRO)
-    if not moving.size or len(rec.t) - (se + moving[0]) < 2 * al.FPS:
-        raise DeviceImportError(f"{raw.source}: no walking after the still period; walk "
+    if not moving.size or n - (se + moving[0]) < 2 * al.FPS:
+        raise DeviceImportError(f"{source}: no walking after the still period; walk "
                                 "straight for a few steps after standing still")
     w0 = max(se, se + moving[0] - int(0.5 * al.FPS))
-    return (int(sa), int(se)), slice(w0, min(len(rec.t), w0 + int(WALK_S * al.FPS)))
+    return (int(sa), int(se)), slice(w0, min(n, w0 + int(WALK_S * al.FPS)))
 
 
 def calibrate(raw: RawRecording) -> Calibrated:
     """The session v1 of a raw recording (see the module docstring)."""
     raw.check()
     rec = _resample(raw)
-    (sa, se), walk = _still_and_walk(raw, rec)
+    (sa, se), walk = still_and_walk(raw.source, rec.acc, rec.gyro)
     grf, cop, quality = _insoles(raw, rec.ins_t, rec.t, (sa, se))
     contact = derive_contact(grf, raw.mass_kg) > 0.5
     for loc in IMU_LOCATIONS:
@@ -286,15 +302,11 @@ def calibrate(raw: RawRecording) -> Calibrated:
     free = np.zeros((len(rec.t), 4, 3))
     for k, loc in enumerate(IMU_LOCATIONS):
         m = imus[loc]
-        q_stand = _mean_quat(m.q[sa:se])
+        q_stand = mean_quat(m.q[sa:se])
         g_filter = rot.quat_apply(rot.quat_conj(q_stand), np.array([0.0, 0.0, -1.0]))
         tilt = math.degrees(math.acos(np.clip(rec.down[loc] @ g_filter, -1, 1)))
-        h = rot.quat_about_z(np.array(m.alpha))
-        d = rot.quat_mul(m.q, rot.quat_conj(q_stand))
-        seg = rot.quat_mul(rot.quat_mul(rot.quat_conj(h), d), h)
-        ori[:, k] = rot.quat_normalize(rot.quat_mul(seg, np.broadcast_to(STANDING[loc],
-                                                                          seg.shape)))
-        free[:, k] = rot.quat_apply(rot.quat_conj(h), m.free)
+        ori[:, k] = segment_orientation(m.q, q_stand, m.alpha, loc)
+        free[:, k] = rot.quat_apply(rot.quat_about_z(np.array(-m.alpha)), m.free)
         quality[loc] = {"gravity_axis_deg": round(tilt, 3), "heading_spread_deg":
                         round(m.spread, 3), "heading_deg": round(math.degrees(m.alpha), 2)}
     session = _session(raw, rec.t, ori, free, grf, cop, quality, rec.clocks, rec.dev_of,
