@@ -34,6 +34,7 @@ from services.sensors.devices.calibrate import (
     still_and_walk,
     vqf_orientation,
 )
+from services.sensors.devices.quality import warnings as quality_warnings
 from services.sensors.devices.raw import DeviceImportError
 from services.sensors.format import Session, SessionMeta, Subject
 from services.sensors.odometry import foot_odometry, positions, zupt_velocity
@@ -137,6 +138,8 @@ def _calibrated_feet(source: str, acc: np.ndarray, gyr: np.ndarray, r: float, fr
         quality[foot] = {"gravity_axis_deg": round(tilt, 3),
                          "heading_spread_deg": round(spread, 3),
                          "heading_deg": round(math.degrees(alpha), 2), "heading_strides": n}
+        if found := quality_warnings(quality[foot]):  # past quality.LIMITS, as a raw recording
+            quality[foot]["warnings"] = found
     return seg_q, free, paths, quality, walk
 
 
