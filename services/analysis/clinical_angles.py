@@ -136,6 +136,9 @@ def pelvis_angles(pelvis_quat: np.ndarray, heading: np.ndarray) -> dict[str, np.
             for s, side in enumerate(SIDES)}
 
 
+GIMBAL_RCOND = 0.05  # hinge-axis sets closer than this to singular (y within ~5° of ±90°)
+
+
 def hinge_axes(local_quat: np.ndarray) -> np.ndarray:
     """Axes (…, 3, 3) of a body's x, y, z hinges (columns), in the parent frame.
 
@@ -166,7 +169,10 @@ def moment_vectors(torque: np.ndarray, local_quat: np.ndarray,
     local = np.asarray(q[:, rows], dtype=np.float64)
     tau = np.asarray(tau[:, [j - 1 for j in rows]], dtype=np.float64)
     axes = hinge_axes(local)  # (T, n, 3, 3), columns = axes in the parent frame
-    m_parent = np.linalg.solve(np.swapaxes(axes, -1, -2), tau[..., None])[..., 0]
+    # the least-norm moment: the x and z axes line up as the y hinge nears ±90° (a knee bent
+    # to a right angle), where inverting them exactly turns any torque into 10¹² N·m
+    m_parent = (np.linalg.pinv(np.swapaxes(axes, -1, -2), rcond=GIMBAL_RCOND)
+                @ tau[..., None])[..., 0]
     return rot.quat_apply(rot.quat_conj(local), m_parent)
 
 

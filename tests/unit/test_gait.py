@@ -182,6 +182,20 @@ def test_moment_vectors_invert_the_hinge_torques_and_signs():
         ca.joint_moments(tau, np.tile(rot.identity_quat((NUM_JOINTS,)), (1, 1, 1)), 0.0)
 
 
+def test_a_knee_bent_to_a_right_angle_gives_a_bounded_moment():
+    # at y = 90° the x and z hinge axes coincide: the exact inverse blows up
+    local = np.tile(rot.identity_quat((NUM_JOINTS,)), (3, 1, 1))
+    for k, deg in enumerate((89.99, 90.0, 60.0)):
+        local[k, 4] = rot.euler_xyz_to_quat(np.radians([0.0, deg, 0.0]))
+    tau = np.zeros((3, NUM_JOINTS - 1, 3))
+    tau[:, 3] = [100.0, 50.0, 20.0]  # left knee's x, y, z hinges, N·m
+    m = ca.moment_vectors(tau, local, [4])[:, 0]
+    assert np.isfinite(m).all() and np.abs(m).max() < 2000.0
+    # away from the singularity the moment still reproduces the hinge torques exactly
+    axes = ca.hinge_axes(local[2:, 4])[0]
+    assert np.allclose(axes.T @ rot.quat_apply(local[2, 4], m[2]), tau[2, 3], atol=1e-9)
+
+
 def test_moments_curves_from_torques(walk):
     T = walk["root_pos"].shape[0]
     torque = np.zeros((T, NUM_JOINTS - 1, 3))
