@@ -18,6 +18,7 @@ from services.motion.gait_params import (
     Pathology,
     Subject,
     natural_cadence,
+    within,
 )
 
 
@@ -31,12 +32,9 @@ class Stand:
     sway_m: float = 0.004  # postural sway amplitude
 
     def __post_init__(self) -> None:
-        if not 0.1 <= self.duration <= 3600.0:
-            raise ValueError(f"Stand.duration={self.duration} outside 0.1–3600 s")
-        if not 1.0 <= self.shift_period <= 20.0:
-            raise ValueError(f"Stand.shift_period={self.shift_period} outside 1–20 s")
-        if not 0.0 <= self.sway_m <= 0.03:
-            raise ValueError(f"Stand.sway_m={self.sway_m} outside 0–0.03 m")
+        within("Stand.duration", self.duration, 0.1, 3600.0, "0.1–3600 s")
+        within("Stand.shift_period", self.shift_period, 1.0, 20.0, "1–20 s")
+        within("Stand.sway_m", self.sway_m, 0.0, 0.03, "0–0.03 m")
 
 
 @dataclass(frozen=True)
@@ -70,8 +68,7 @@ class TurnInPlace:
     def __post_init__(self) -> None:
         if not 10.0 <= abs(self.angle_deg) <= 180.0:
             raise ValueError(f"TurnInPlace.angle_deg={self.angle_deg}: |angle| must be 10–180°")
-        if not 0.4 <= self.step_time <= 2.0:
-            raise ValueError(f"TurnInPlace.step_time={self.step_time} outside 0.4–2 s")
+        within("TurnInPlace.step_time", self.step_time, 0.4, 2.0, "0.4–2 s")
 
 
 @dataclass(frozen=True)
@@ -84,14 +81,11 @@ class SideSteps:
     step_time: float = 0.7  # s per single step (swing + double support)
 
     def __post_init__(self) -> None:
-        if not 1 <= self.steps <= 1000:
-            raise ValueError(f"SideSteps.steps={self.steps} outside 1–1000")
+        within("SideSteps.steps", self.steps, 1, 1000, "1–1000")
         if self.direction not in (1, -1):
             raise ValueError(f"SideSteps.direction={self.direction} must be +1 or -1")
-        if not 0.1 <= self.step_length <= 0.6:
-            raise ValueError(f"SideSteps.step_length={self.step_length} outside 0.1–0.6 m")
-        if not 0.45 <= self.step_time <= 2.0:
-            raise ValueError(f"SideSteps.step_time={self.step_time} outside 0.45–2 s")
+        within("SideSteps.step_length", self.step_length, 0.1, 0.6, "0.1–0.6 m")
+        within("SideSteps.step_time", self.step_time, 0.45, 2.0, "0.45–2 s")
 
 
 @dataclass(frozen=True)
@@ -105,8 +99,7 @@ class BackwardSteps:
     def __post_init__(self) -> None:
         if not 2 <= self.steps <= 1000:
             raise ValueError(f"BackwardSteps.steps={self.steps} must be >= 2")
-        if not 0.2 <= self.speed <= 1.0:
-            raise ValueError(f"BackwardSteps.speed={self.speed} outside 0.2–1.0 m/s")
+        within("BackwardSteps.speed", self.speed, 0.2, 1.0, "0.2–1.0 m/s")
         if self.lead not in (0, 1):
             raise ValueError(f"BackwardSteps.lead={self.lead} must be 0 or 1")
 

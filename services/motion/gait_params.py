@@ -24,6 +24,11 @@ _ONE_SIDED = ("antalgic", "trendelenburg")
 TEMPLATE_HEIGHT = 1.70  # the subject height the default amplitudes refer to
 
 
+def within(name: str, value: float, lo: float, hi: float, span: str) -> None:
+    """Refuse a setting `name` whose value lies outside [lo, hi] (`span` says the range)."""
+    if not lo <= value <= hi:
+        raise ValueError(f"{name}={value} outside {span}")
+
 @dataclass(frozen=True)
 class Subject:
     """A person: standing height (m) and body mass (kg)."""
@@ -32,10 +37,8 @@ class Subject:
     mass_kg: float = 70.0
 
     def __post_init__(self) -> None:
-        if not 1.0 <= self.height_m <= 2.3:
-            raise ValueError(f"Subject.height_m={self.height_m} outside 1.0–2.3 m")
-        if not 20.0 <= self.mass_kg <= 250.0:
-            raise ValueError(f"Subject.mass_kg={self.mass_kg} outside 20–250 kg")
+        within("Subject.height_m", self.height_m, 1.0, 2.3, "1.0–2.3 m")
+        within("Subject.mass_kg", self.mass_kg, 20.0, 250.0, "20–250 kg")
 
     @property
     def bmi(self) -> float:
@@ -107,37 +110,27 @@ class GaitParams:
     pathology: Pathology | None = None
 
     def __post_init__(self) -> None:
-        if not 0.2 <= self.speed <= 2.5:
-            raise ValueError(f"GaitParams.speed={self.speed} outside 0.2–2.5 m/s")
+        within("GaitParams.speed", self.speed, 0.2, 2.5, "0.2–2.5 m/s")
         if self.cadence is not None and self.stride_length is not None:
             raise ValueError("GaitParams: give cadence or stride_length, not both")
         if self.cadence is not None and not 40.0 <= self.cadence <= 180.0:
             raise ValueError(f"GaitParams.cadence={self.cadence} outside 40–180 steps/min")
         if self.stride_length is not None and not 0.2 <= self.stride_length <= 2.2:
             raise ValueError(f"GaitParams.stride_length={self.stride_length} outside 0.2–2.2 m")
-        if not 0.0 <= self.step_width <= 0.4:
-            raise ValueError(f"GaitParams.step_width={self.step_width} outside 0–0.4 m")
-        if not -10.0 <= self.toe_out_deg <= 25.0:
-            raise ValueError(f"GaitParams.toe_out_deg={self.toe_out_deg} outside -10–25°")
-        if not 0.0 <= self.arm_swing <= 2.0:
-            raise ValueError(f"GaitParams.arm_swing={self.arm_swing} outside 0–2")
-        if not -0.4 <= self.arm_phase <= 0.6:
-            raise ValueError(f"GaitParams.arm_phase={self.arm_phase} outside -0.4–0.6 steps")
+        within("GaitParams.step_width", self.step_width, 0.0, 0.4, "0–0.4 m")
+        within("GaitParams.toe_out_deg", self.toe_out_deg, -10.0, 25.0, "-10–25°")
+        within("GaitParams.arm_swing", self.arm_swing, 0.0, 2.0, "0–2")
+        within("GaitParams.arm_phase", self.arm_phase, -0.4, 0.6, "-0.4–0.6 steps")
         if self.trunk_lean_deg is not None and not -10.0 <= self.trunk_lean_deg <= 40.0:
             raise ValueError(f"GaitParams.trunk_lean_deg={self.trunk_lean_deg} outside -10–40°")
         for name in ("heel_strike_scale", "toe_off_scale", "knee_flexion_scale"):
             if not 0.5 <= getattr(self, name) <= 2.0:
                 raise ValueError(f"GaitParams.{name}={getattr(self, name)} outside 0.5–2")
-        if not 0.2 <= self.vertical_scale <= 1.0:
-            raise ValueError(f"GaitParams.vertical_scale={self.vertical_scale} outside 0.2–1")
-        if not -3.0 <= self.swing_lag <= 3.0:
-            raise ValueError(f"GaitParams.swing_lag={self.swing_lag} outside −3–3")
-        if not 0.0 <= self.landing_lead <= 0.15:
-            raise ValueError(f"GaitParams.landing_lead={self.landing_lead} outside 0–0.15")
-        if not 2.5 <= self.lift_rate <= 6.0:
-            raise ValueError(f"GaitParams.lift_rate={self.lift_rate} outside 2.5–6")
-        if not 0.15 <= self.lift_peak <= 0.5:
-            raise ValueError(f"GaitParams.lift_peak={self.lift_peak} outside 0.15–0.5")
+        within("GaitParams.vertical_scale", self.vertical_scale, 0.2, 1.0, "0.2–1")
+        within("GaitParams.swing_lag", self.swing_lag, -3.0, 3.0, "−3–3")
+        within("GaitParams.landing_lead", self.landing_lead, 0.0, 0.15, "0–0.15")
+        within("GaitParams.lift_rate", self.lift_rate, 2.5, 6.0, "2.5–6")
+        within("GaitParams.lift_peak", self.lift_peak, 0.15, 0.5, "0.15–0.5")
         if self.stance_fraction is not None and not 0.52 <= self.stance_fraction <= 0.8:
             raise ValueError(f"GaitParams.stance_fraction={self.stance_fraction} outside 0.52–0.80")
 
