@@ -243,7 +243,6 @@ def process(session_path: Path, on_progress: Progress | None = None,
     from services.settings import get_settings
     from services.weights.manifest import model_version
 
-    use_torch_threads(get_settings().torch_threads)
     ctx = Context(session_path=Path(session_path), video_path=video)
     names = [n for n in stage_names() if video is not None or n != RENDER_STAGE]
     if stages is not None:

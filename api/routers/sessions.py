@@ -42,7 +42,7 @@ def limit_bytes() -> int:
 def new_run(db: Session, record: SessionRecord) -> Run:
     """A queued run of `record` with the shipped model version and its time budget."""
     s = get_settings()
-    return runs.new_run(db, record, model_version(s.weights_dir),
+    return runs.new_run(db, record, model_version(s.weights_dir, s.dynamics_base),
                         budget=runs.budget_s(record.duration_s, s.run_budget_base_s,
                                              s.run_budget_per_session_s),
                         queue_allowance_s=s.run_queue_allowance_s)

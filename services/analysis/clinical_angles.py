@@ -136,7 +136,7 @@ def pelvis_angles(pelvis_quat: np.ndarray, heading: np.ndarray) -> dict[str, np.
             for s, side in enumerate(SIDES)}
 
 
-GIMBAL_RCOND = 0.05  # hinge-axis sets closer than this to singular (y within ~5° of ±90°)
+GIMBAL_RCOND = 0.05  # hinge-axis sets closer than this to singular (y within ~6° of ±90°)
 
 
 def hinge_axes(local_quat: np.ndarray) -> np.ndarray:

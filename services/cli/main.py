@@ -88,11 +88,14 @@ def process(
 ) -> None:
     """Run the whole estimation on a session and write RESULT.npz (and the preview video)."""
     from services.pipeline import process as run_pipeline
-    from services.pipeline import render_result
+    from services.pipeline import render_result, use_torch_threads
     from services.sensors.format import SessionInvalid
+    from services.settings import get_settings
 
     def show(stage: str, p: float) -> None:
         typer.echo(f"{p:4.0%} {stage}")
+
+    use_torch_threads(get_settings().torch_threads)  # a worker sets its own (one)
 
     try:
         result = run_pipeline(session, on_progress=show)
@@ -247,7 +250,8 @@ def eval_dynamics(
     workers: int = typer.Option(2, help="processes"),
     record: bool = typer.Option(False, help="store the figures in the weights manifest"),
 ) -> None:
-    """The DynamicsNet evaluation table: kinematic baseline, PD, policy, policy w/o insoles."""
+    """The DynamicsNet evaluation table: kinematic baseline, PD base, QP base, QP base on the
+    truth, the shipped QP-base policy, that policy without insoles."""
     from services.dynamics.evaluate import Models, evaluate, markdown
     from services.dynamics.rollout import DynamicsNet
     from services.kinematics.infer import load_model

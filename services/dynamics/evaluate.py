@@ -6,9 +6,9 @@ whole-body QP base (wbc.py) alone with zero residual, plus fall recovery;
 (o) the QP base on the session's true kinematics (an oracle estimate; the insoles as
 recorded): what the controller does when the estimate is perfect, which separates the
 controller's own falls and errors from the estimate's;
-(c) the full policy plus fall recovery; (d) (c) without insoles (KinematicsNet trained without
-them, the policy's insole inputs zeroed, and the balance feedforward and the recovery without
-insole signals: `Reference.has_insoles`).
+(c) the shipped policy, DynamicsNet's residual on the QP base (dynamics_qp.pt), plus fall
+recovery; (d) (c) without insoles (KinematicsNet trained without them, the policy's insole
+inputs zeroed, and the recovery without insole signals: `Reference.has_insoles`).
 Predictions are aligned to the truth in xy at the first frame.
 """
 
@@ -30,8 +30,8 @@ ROWS = {"a": "kinematic baseline (integrated velocity)",
         "b": "PD tracking, zero residual + recovery",
         "q": "whole-body QP base alone, zero residual + recovery",
         "o": "QP base on the true kinematics (oracle estimate)",
-        "c": "DynamicsNet + recovery",
-        "d": "DynamicsNet + recovery, insoles masked"}
+        "c": "QP base + DynamicsNet residual + recovery",
+        "d": "QP base + DynamicsNet residual + recovery, insoles masked"}
 COLUMNS = ("g_mpjpe_mm", "pa_mpjpe_mm", "mpjre_deg", "foot_penetration_mm",
            "foot_sliding_mm", "jitter", "vgrf_err_pct_bw", "drift_10s_m", "frames_simulated_pct",
            "sequences_without_fall_pct", "qp_fallbacks_per_1000")

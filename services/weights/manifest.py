@@ -38,7 +38,7 @@ def update_entry(weights_dir: Path, name: str, entry: dict[str, Any]) -> dict[st
     return current
 
 
-def model_version(weights_dir: Path, base: str = "qp") -> str:
+def model_version(weights_dir: Path, base: str) -> str:
     """A version string naming the checkpoints a run on physics base `base` uses, e.g.
     'kinematics@3a9f…+dynamics_qp@…'."""
     if base not in PIPELINE_MODELS:

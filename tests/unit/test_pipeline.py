@@ -33,23 +33,25 @@ def test_an_unknown_stage_is_named() -> None:
         pipeline.process(Path("unused.npz"), stages=["physics"])
 
 
-def test_process_runs_torch_on_the_threads_the_settings_give(tmp_path: Path, monkeypatch) -> None:
+def test_grip_process_runs_torch_on_the_threads_the_settings_give(tmp_path: Path,
+                                                                  monkeypatch) -> None:
     import torch
+    from typer.testing import CliRunner
 
+    from services.cli.main import app
     from services.settings import get_settings
 
     path = write_session(standing_session(2.0), tmp_path / "standing.npz")
     before = torch.get_num_threads()
     try:
-        torch.set_num_threads(2)
-        monkeypatch.setenv("GRIP_TORCH_THREADS", "0")
-        get_settings.cache_clear()
-        pipeline.process(path, stages=["validate", "kinematics", "analysis"])
-        assert torch.get_num_threads() == 2  # 0: torch's default left alone
-        monkeypatch.setenv("GRIP_TORCH_THREADS", "1")
-        get_settings.cache_clear()
-        pipeline.process(path, stages=["validate", "kinematics", "analysis"])
-        assert torch.get_num_threads() == 1
+        for env, want in (("0", 2), ("1", 1)):  # 0: torch's default left alone
+            torch.set_num_threads(2)
+            monkeypatch.setenv("GRIP_TORCH_THREADS", env)
+            get_settings.cache_clear()
+            r = CliRunner().invoke(app, ["process", str(path), "--out",
+                                         str(tmp_path / f"r{env}.npz")])
+            assert r.exit_code == 0, r.output
+            assert torch.get_num_threads() == want
     finally:
         torch.set_num_threads(before)
         get_settings.cache_clear()

@@ -105,3 +105,13 @@ def test_qp_checkpoints_that_cannot_drive_the_qp_are_refused(tmp_path):
     with pytest.raises(ValueError, match="no policy for the QP base"):
         DynamicsNet.load(pd, wbc=True)
     assert DynamicsNet.load(pd, zero_residual=True, wbc=True).control.wbc
+
+
+def test_the_pipeline_ships_the_trained_residual_policy_on_the_qp_base():
+    from services.dynamics.rollout import shipped_dynamics
+
+    net = shipped_dynamics("qp")
+    assert net.name == "dynamics_qp.pt" and net.control.wbc and not net.zero_residual
+    assert shipped_dynamics("policy").name == "dynamics.pt"
+    with pytest.raises(ValueError, match="'pd' is not 'qp' or 'policy'"):
+        shipped_dynamics("pd")
