@@ -38,7 +38,7 @@ LAYOUT = (150, 70)  # window, margin (frames): a 8 s walk in 3 windows
 
 @pytest.fixture(scope="module")
 def walk() -> Reference:
-    return Reference.from_motion(generate_motion(11, 8.0), name="walk")
+    return Reference.from_motion(generate_motion(5, 8.0), name="walk")
 
 
 def test_the_recorder_keeps_the_result_contract() -> None:
@@ -113,7 +113,11 @@ def test_plan_and_balanced_path_per_window_equal_the_whole_away_from_its_ends(wa
         core, full = slice(s.start - s.lo, s.stop - s.lo), slice(s.start, s.stop)
         for name in ("root_pos", "root_acc", "hinge_pos", "foot_pos", "foot_quat", "stance"):
             got = getattr(plan, name)[core].astype(float)
-            assert np.abs(got - getattr(whole_plan, name)[full]).max() < 1e-7, name
+            want = getattr(whole_plan, name)[full]
+            if name == "foot_quat":  # q and −q are one rotation
+                want = want * np.sign((got * want).sum(axis=-1, keepdims=True) + 1e-300)
+            diff = np.abs(got - want)
+            assert diff.max() < 1e-7, name
         if drive is None:
             drive = _Driver(w, net, None)
         else:

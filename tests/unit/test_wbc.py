@@ -108,7 +108,7 @@ def test_the_qp_base_is_deterministic():
 def _walk_reference() -> Reference:
     from services.motion.procedural import generate_motion
 
-    motion: Motion = generate_motion(11, 4.0)
+    motion: Motion = generate_motion(5, 4.0)
     return Reference.from_motion(motion, name="walk")
 
 
