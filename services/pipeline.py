@@ -165,10 +165,13 @@ def _report(on_progress: Progress | None, name: str, index: int, count: int,
         on_progress(name, (index + fraction) / count)
 
 
-def use_torch_threads(threads: int) -> None:
-    """Limit torch's intra-op threads to `threads` (settings.torch_threads; 0 leaves torch's
-    default): on a machine shared with other work, more threads than free cores slow
-    KinematicsNet many times over."""
+def use_torch_threads() -> None:
+    """Limit torch's intra-op threads to settings.torch_threads (0 leaves torch's default): on
+    a machine shared with other work, more threads than free cores slow KinematicsNet many
+    times over."""
+    from services.settings import get_settings
+
+    threads = get_settings().torch_threads
     if threads > 0:
         import torch
 
@@ -253,9 +256,10 @@ def process(session_path: Path, on_progress: Progress | None = None,
         names = [n for n in names if n in stages]
     timings = _run_stages(ctx, names, on_progress, cancelled)
     ctx.metrics["timings_s"] = timings
+    settings = get_settings()
     return PipelineResult(arrays=Result.from_arrays(ctx.arrays), metrics=ctx.metrics,
                           timings=timings, model_version=model_version(
-                              get_settings().weights_dir, get_settings().dynamics_base))
+                              settings.weights_dir, settings.dynamics_base))
 
 
 def render_result(arrays: Mapping[str, np.ndarray], video: Path,

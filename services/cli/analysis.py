@@ -212,8 +212,9 @@ def _eval_windows(recs: list, window: float, kinematics: Path | None, out: Path,
         rows, synth = lw.evaluate_windows(recs, window, model)
     except (ValueError, FileNotFoundError) as e:
         raise _fail(str(e)) from e
+    settings = get_settings()
     version = (f"kinematics file {kinematics.name}" if kinematics
-               else model_version(get_settings().weights_dir, get_settings().dynamics_base))
+               else model_version(settings.weights_dir, settings.dynamics_base))
     section = lw.markdown_section(rows, synth, window, version)
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(lw.with_section(old, section))

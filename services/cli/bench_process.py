@@ -103,9 +103,8 @@ def _summary(rows: list[dict[str, Any]]) -> dict[str, float]:
 
 def _child(session: Path, result: Path, report: Path) -> None:
     from services.pipeline import process, use_torch_threads
-    from services.settings import get_settings
 
-    use_torch_threads(get_settings().torch_threads)
+    use_torch_threads()
     start = time.perf_counter()
     r = process(session)
     pipeline_s = time.perf_counter() - start

@@ -90,12 +90,11 @@ def process(
     from services.pipeline import process as run_pipeline
     from services.pipeline import render_result, use_torch_threads
     from services.sensors.format import SessionInvalid
-    from services.settings import get_settings
 
     def show(stage: str, p: float) -> None:
         typer.echo(f"{p:4.0%} {stage}")
 
-    use_torch_threads(get_settings().torch_threads)  # a worker sets its own (one)
+    use_torch_threads()  # a worker sets its own (one)
 
     try:
         result = run_pipeline(session, on_progress=show)

@@ -196,14 +196,14 @@ def shipped_dynamics(base: str | None = None) -> DynamicsNet:
     (dynamics_qp.pt) on the whole-body QP; "policy", DynamicsNet on the PD balance base it
     was trained with (dynamics.pt)."""
     from services.settings import get_settings
+    from services.weights.manifest import DYNAMICS_MODELS
 
     settings = get_settings()
     base = base or settings.dynamics_base
-    if base == "qp":
-        return DynamicsNet.load(settings.weights_dir / "dynamics_qp.pt", wbc=True)
-    if base == "policy":
-        return DynamicsNet.load(settings.weights_dir / "dynamics.pt")
-    raise ValueError(f"dynamics base {base!r} is not 'qp' or 'policy'")
+    if base not in DYNAMICS_MODELS:
+        raise ValueError(f"dynamics base {base!r} is not 'qp' or 'policy'")
+    return DynamicsNet.load(settings.weights_dir / f"{DYNAMICS_MODELS[base]}.pt",
+                            wbc=base == "qp")
 
 
 def _window(inputs: list[dict[str, np.ndarray]]) -> np.ndarray:

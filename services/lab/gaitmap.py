@@ -29,6 +29,7 @@ from services.motion.upper_body import upper_body
 from services.sensors.devices import align as al
 from services.sensors.devices.calibrate import (
     foot_heading,
+    gravity_axis_deg,
     mean_quat,
     segment_orientation,
     still_and_walk,
@@ -128,9 +129,7 @@ def _calibrated_feet(source: str, acc: np.ndarray, gyr: np.ndarray, r: float, fr
         except DeviceImportError as e:
             raise LabImportError(f"{source}: {foot}: cannot find its heading ({e})") from None
         q_stand = mean_quat(q[sa:se])
-        down = -acc60[foot][sa:se].mean(0)
-        g_filter = rot.quat_apply(rot.quat_conj(q_stand), -EZ)
-        tilt = math.degrees(math.acos(np.clip(down @ g_filter / np.linalg.norm(down), -1, 1)))
+        tilt = gravity_axis_deg(-acc60[foot][sa:se].mean(0), q_stand)
         turn = rot.quat_about_z(np.array(-alpha))
         seg_q.append(segment_orientation(q, q_stand, alpha, foot))
         free.append(rot.quat_apply(turn, fa))

@@ -10,8 +10,10 @@ from typing import Any
 from services.atomic import atomic_write
 
 MANIFEST_NAME = "manifest.json"
-# the checkpoints a processing run uses, per physics base (settings.dynamics_base)
-PIPELINE_MODELS = {"qp": ("kinematics", "dynamics_qp"), "policy": ("kinematics", "dynamics")}
+# the physics stage's checkpoint per base (settings.dynamics_base; the file is NAME.pt), and
+# the checkpoints a processing run on that base uses
+DYNAMICS_MODELS = {"qp": "dynamics_qp", "policy": "dynamics"}
+PIPELINE_MODELS = {base: ("kinematics", name) for base, name in DYNAMICS_MODELS.items()}
 
 
 def manifest_path(weights_dir: Path) -> Path:

@@ -137,6 +137,14 @@ def foot_heading(odo: FootOdometry, walk: slice) -> tuple[float, float, int]:
     return float(np.angle(z)), spread, len(d)
 
 
+def gravity_axis_deg(down: np.ndarray, q_stand: np.ndarray) -> float:
+    """Angle (deg) between gravity as the accelerometer reads it while standing (`down`, sensor
+    frame, any length) and as the orientation filter's standing orientation q_stand puts it:
+    the calibration's gravity-axis residual (also the gaitmap recording's feet, lab.gaitmap)."""
+    g_filter = rot.quat_apply(rot.quat_conj(q_stand), np.array([0.0, 0.0, -1.0]))
+    return math.degrees(math.acos(np.clip(down @ g_filter / np.linalg.norm(down), -1, 1)))
+
+
 def segment_orientation(q: np.ndarray, q_stand: np.ndarray, alpha: float, loc: str
                         ) -> np.ndarray:
     """Segment orientation (T, 4) of the IMU at `loc` from its orientation q (T, 4) in its
@@ -303,8 +311,7 @@ def calibrate(raw: RawRecording) -> Calibrated:
     for k, loc in enumerate(IMU_LOCATIONS):
         m = imus[loc]
         q_stand = mean_quat(m.q[sa:se])
-        g_filter = rot.quat_apply(rot.quat_conj(q_stand), np.array([0.0, 0.0, -1.0]))
-        tilt = math.degrees(math.acos(np.clip(rec.down[loc] @ g_filter, -1, 1)))
+        tilt = gravity_axis_deg(rec.down[loc], q_stand)
         ori[:, k] = segment_orientation(m.q, q_stand, m.alpha, loc)
         free[:, k] = rot.quat_apply(rot.quat_about_z(np.array(-m.alpha)), m.free)
         quality[loc] = {"gravity_axis_deg": round(tilt, 3), "heading_spread_deg":
